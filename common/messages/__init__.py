@@ -1,0 +1,66 @@
+"""Every wire message of ASA (DESIGN.md §3.3: one schema)."""
+
+from common.messages.base import Delivery, Message, message_type, message_types
+from common.messages.control import (
+    ArmState,
+    AssistEvent,
+    AssistRequest,
+    ControlMode,
+    DisplayMessage,
+    JointCommand,
+    ObjectTarget,
+    OperatorStop,
+    TargetQuery,
+    TargetReply,
+    TaskEvent,
+)
+from common.messages.derived import (
+    AffectEstimate,
+    FaceToken,
+    ModalityAvailability,
+    MotionFeatureVector,
+    PhysioFeatureVector,
+)
+from common.messages.health import Health
+from common.messages.raw import (
+    CameraIntrinsics,
+    FaceFrame,
+    HeartRate,
+    ImuBatch,
+    PpgBatch,
+    RadarVitals,
+    RgbdFrame,
+    SensorStatus,
+)
+
+__all__ = [
+    "AffectEstimate",
+    "ArmState",
+    "AssistEvent",
+    "AssistRequest",
+    "CameraIntrinsics",
+    "ControlMode",
+    "Delivery",
+    "DisplayMessage",
+    "FaceFrame",
+    "FaceToken",
+    "Health",
+    "HeartRate",
+    "ImuBatch",
+    "JointCommand",
+    "Message",
+    "ModalityAvailability",
+    "MotionFeatureVector",
+    "ObjectTarget",
+    "OperatorStop",
+    "PhysioFeatureVector",
+    "PpgBatch",
+    "RadarVitals",
+    "RgbdFrame",
+    "SensorStatus",
+    "TargetQuery",
+    "TargetReply",
+    "TaskEvent",
+    "message_type",
+    "message_types",
+]

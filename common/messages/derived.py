@@ -1,0 +1,68 @@
+"""Derived data: features, face tokens and affect estimates published by the estimator."""
+
+from __future__ import annotations
+
+import msgspec
+
+from common.messages.base import Message
+
+
+class PhysioFeatureVector(Message, frozen=True, kw_only=True):
+    """The 16 causal physiology features with their availability mask."""
+
+    side: str
+    names: list[str]
+    values: list[float]
+    mask: list[bool]
+    normalized: bool = False
+
+
+class MotionFeatureVector(Message, frozen=True, kw_only=True):
+    """Per-forearm IMU features with their availability mask."""
+
+    side: str
+    names: list[str]
+    values: list[float]
+    mask: list[bool]
+    normalized: bool = False
+
+
+class FaceToken(Message, frozen=True, kw_only=True):
+    """Face token = [attention-pooled embedding ‖ 16-d context] (eq. face-pooling)."""
+
+    backbone: str
+    available: bool
+    embedding: list[float] = msgspec.field(default_factory=list)
+    context: list[float] = msgspec.field(default_factory=list)
+    face_box: list[int] | None = None
+    frames_in_window: int = 0
+
+
+class ModalityAvailability(msgspec.Struct, frozen=True, kw_only=True):
+    """Which tokens reached the fusion, and why a missing one is missing."""
+
+    face: bool
+    physio: bool
+    motion_left: bool
+    motion_right: bool
+    reasons: dict[str, str] = msgspec.field(default_factory=dict)
+
+
+class AffectEstimate(Message, frozen=True, kw_only=True):
+    """The fused 7-state and 3-category distributions (eq. causal-output) and p_adverse (eq. affect-adverse).
+
+    `available` is False when every modality is missing: the distributions are then uniform placeholders
+    and must not drive assistance.
+    """
+
+    operator: str
+    p_states: list[float]
+    r_categories: list[float]
+    p_adverse: float
+    state: str
+    category: str
+    availability: ModalityAvailability
+    available: bool
+    model_id: str
+    normalized: bool = False
+    source_t_ns: int = 0  # newest raw sample that went into this estimate (for end-to-end latency)
