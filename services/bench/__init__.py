@@ -1,0 +1,87 @@
+"""`asa bench [NAME] [--json]`: every benchmark of the project, with its targets, in one table or one object."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    name: str
+    target: str  # "module:function" returning a dict of figures
+    targets: dict[str, tuple[str, float]]  # figure → (operator, bound)
+    baseline: str = ""  # what the ratios are against, where there is one
+
+    def load(self) -> Callable[[], dict]:
+        module, _, attr = self.target.partition(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+BENCHMARKS: tuple[Benchmark, ...] = (
+    Benchmark(
+        "bus",
+        "services.bench.bus:run_benchmark",
+        {"ratio_p50": ("<=", 1.2), "typed_msgs_per_s": (">=", 100_000)},
+        baseline="raw-bytes Zenoh round trip on the same sessions, same run",
+    ),
+)
+
+
+def _check(value: float, op: str, bound: float) -> bool:
+    return value <= bound if op == "<=" else value >= bound
+
+
+def evaluate(bench: Benchmark, figures: dict) -> dict[str, dict]:
+    """figure → {value, target, ok} for every figure that has a target."""
+    out = {}
+    for key, (op, bound) in bench.targets.items():
+        value = figures.get(key)
+        ok = value is not None and _check(float(value), op, bound)
+        out[key] = {"value": value, "target": f"{op} {bound:g}", "ok": ok}
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    names = [b.name for b in BENCHMARKS]
+    parser.add_argument("names", nargs="*", metavar="NAME", help=f"benchmarks to run (default: all of {names})")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+
+
+def run(args: argparse.Namespace) -> int:
+    by_name = {b.name: b for b in BENCHMARKS}
+    unknown = [n for n in args.names if n not in by_name]
+    if unknown:
+        print(f"asa bench: unknown benchmark(s) {unknown}; known: {sorted(by_name)}", file=sys.stderr)
+        return 2
+    chosen = [by_name[n] for n in args.names] or list(BENCHMARKS)
+    results: dict[str, dict] = {}
+    for bench in chosen:
+        print(f"running {bench.name} …", file=sys.stderr, flush=True)
+        figures = bench.load()()
+        results[bench.name] = {"figures": figures, "targets": evaluate(bench, figures), "baseline": bench.baseline}
+    if args.json:
+        if len(chosen) == 1:  # `asa bench bus --json` prints that benchmark's figures at the top level
+            only = results[chosen[0].name]
+            print(json.dumps({**only["figures"], "targets": only["targets"]}))
+        else:
+            print(json.dumps(results))
+    else:
+        print(format_table(results))
+    return 0 if all(t["ok"] for r in results.values() for t in r["targets"].values()) else 1
+
+
+def format_table(results: dict[str, dict]) -> str:
+    rows = [("benchmark", "figure", "value", "target", "ok")]
+    for name, res in results.items():
+        for key, value in res["figures"].items():
+            t = res["targets"].get(key)
+            rows.append((name, key, str(value), t["target"] if t else "", ("yes" if t["ok"] else "NO") if t else ""))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)

@@ -1,0 +1,79 @@
+"""The `asa` command: one subcommand per service and tool; each only parses arguments and calls library code."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Command:
+    name: str
+    help: str
+    target: str  # "package.module:attr": a Service subclass, or a module with add_arguments() and run(args)
+
+
+COMMANDS: tuple[Command, ...] = (
+    Command("up", "run the router and every service of a deploy profile (default: the simulator)", "services.launcher"),
+    Command("router", "the site's Zenoh router (router mode; zenohd is not packaged)", "services.router:Router"),
+    Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
+)
+
+
+def _resolve(target: str) -> object:
+    module, _, attr = target.partition(":")
+    mod = importlib.import_module(module)
+    return getattr(mod, attr) if attr else mod
+
+
+def _service_runner(cls: type) -> tuple[Callable[[argparse.ArgumentParser], None], Callable[..., int]]:
+    from common.config import ConfigError, load_config
+    from common.runtime import add_service_arguments, run_live
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            cfg = load_config(args.config, cls.Config, args.overrides)
+        except ConfigError as exc:
+            print(f"asa {cls.name}: {exc}", file=sys.stderr)
+            return 2
+        return run_live(cls, cfg)
+
+    return add_service_arguments, run
+
+
+def build_parser(argv: Sequence[str]) -> tuple[argparse.ArgumentParser, dict[str, Callable[..., int]]]:
+    parser = argparse.ArgumentParser(
+        prog="asa", description="ASA — Affective Shared Autonomy: services, simulator and study tools."
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    runners: dict[str, Callable[..., int]] = {}
+    wanted = next((a for a in argv if not a.startswith("-")), None)
+    for cmd in COMMANDS:
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        if cmd.name != wanted:
+            continue  # import only the chosen command's code: `asa --help` stays fast
+        obj = _resolve(cmd.target)
+        if isinstance(obj, type):
+            add, run = _service_runner(obj)
+        else:
+            add, run = obj.add_arguments, obj.run
+        add(p)
+        runners[cmd.name] = run
+    return parser, runners
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser, runners = build_parser(argv)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    return int(runners[args.command](args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""The foundation over real Zenoh: a router and services as subprocesses on a free loopback port."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import threading
+import time
+
+from common import keys
+from common.messages import Health, TaskEvent
+from tests.integration.echo_service import ping_key, pong_key
+from tests.integration.harness import wait_until
+
+
+def _health_watch(bus, site: str, service: str) -> dict:
+    latest: dict = {}
+    bus.subscribe(keys.health(site, service), Health, lambda k, m: latest.__setitem__("h", m))
+    return latest
+
+
+def test_two_services_exchange_typed_messages_through_the_router(site):
+    site.start_router()
+    site.start_echo("ponger")
+    site.start_echo("pinger")
+    with site.bus() as bus:
+        pinger = _health_watch(bus, site.name, "pinger")
+        wait_until(lambda: pinger.get("h") and pinger["h"].extra["pongs"] >= 5, 20, "pongs at the pinger")
+        h = pinger["h"]
+        assert h.service == "pinger" and h.rss_bytes > 0
+        assert h.decode_errors == {}
+
+
+def test_liveliness_disappears_when_a_service_is_killed(site):
+    site.start_router()
+    ponger = site.start_echo("ponger")
+    with site.bus() as bus:
+        token = keys.liveliness(site.name, "ponger")
+        gone = threading.Event()
+        bus.watch_liveliness(token, lambda k, alive: None if alive else gone.set())
+        wait_until(lambda: token in bus.alive(keys.liveliness(site.name, "*")), 20, "ponger's token")
+        t0 = time.monotonic()
+        ponger.popen.send_signal(signal.SIGKILL)
+        assert gone.wait(5.0), "the token of a SIGKILLed service must vanish"
+        assert time.monotonic() - t0 < 5.0
+        assert token not in bus.alive(keys.liveliness(site.name, "*"))
+
+
+def test_malformed_payloads_do_not_stop_the_subscriber(site):
+    site.start_router()
+    site.start_echo("ponger")
+    with site.bus() as bus:
+        pongs = []
+        bus.subscribe(pong_key(site.name), TaskEvent, lambda k, m: pongs.append(m.trial))
+        health = _health_watch(bus, site.name, "ponger")
+        wait_until(lambda: health.get("h"), 20, "ponger health")
+        key = ping_key(site.name)
+        for junk in (b"", b"\xc1", b"\x93\x01\x02", b"x" * 5000):
+            bus.publish_raw(key, "application/msgpack;TaskEvent/v1", junk)
+        bus.publish_raw(key, "application/msgpack;Other/v9", b"\x80")
+        wait_until(lambda: health["h"].decode_errors.get(key, 0) >= 5, 10, "decode errors counted by the ponger")
+        for trial in range(3):
+            bus.publish(key, TaskEvent(t_ns=1, participant="x", group="A", task=1, trial=trial, kind="progress"))
+        wait_until(lambda: len(pongs) == 3, 10, "pongs after the garbage")
+        assert pongs == [0, 1, 2]
+
+
+def test_graceful_shutdown_closes_every_process_within_two_seconds(site):
+    router = site.start_router()
+    procs = [site.start_echo("ponger"), site.start_echo("pinger")]
+    with site.bus() as bus:
+        wait_until(lambda: len(bus.alive(keys.liveliness(site.name, "*"))) == 3, 20, "three tokens")
+    for proc in [*procs, router]:
+        t0 = time.monotonic()
+        proc.popen.send_signal(signal.SIGTERM)
+        try:
+            code = proc.popen.wait(4.0)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{proc.name} still running 4 s after SIGTERM:\n{proc.tail()}") from None
+        assert code == 0, proc.tail()
+        assert time.monotonic() - t0 < 2.5, f"{proc.name} took {time.monotonic() - t0:.2f} s to stop"
+        assert "stopped" in proc.tail()
