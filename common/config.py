@@ -15,6 +15,9 @@ class ConfigError(ValueError):
     """An invalid configuration: names the file, the field and the reason."""
 
 
+DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
 class TlsConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
     """Paths for Zenoh TLS with mutual authentication (the `lab` profile)."""
 
@@ -29,12 +32,23 @@ class BusConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
 
     site: str = "sim"
     mode: Literal["peer", "client", "router"] = "peer"
-    connect: list[str] = msgspec.field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
-    listen: list[str] = msgspec.field(default_factory=lambda: ["tcp/127.0.0.1:0"])
+    # None = take the endpoints from `zenoh_config` when given, else the loopback defaults below
+    connect: list[str] | None = None
+    listen: list[str] | None = None
     lease_ms: int = 3000
     shared_memory: bool = False
-    zenoh_config: str | None = None  # a per-host JSON5 file (deploy/hosts/), applied before the fields above
+    zenoh_config: str | None = None  # a per-host JSON5 file (deploy/hosts/), applied before the fields here
     tls: TlsConfig | None = None
+
+    def connect_endpoints(self) -> list[str]:
+        if self.connect is not None:
+            return self.connect
+        return [] if self.mode == "router" else [DEFAULT_ROUTER_ENDPOINT]
+
+    def listen_endpoints(self) -> list[str]:
+        if self.listen is not None:
+            return self.listen
+        return [DEFAULT_ROUTER_ENDPOINT] if self.mode == "router" else ["tcp/127.0.0.1:0"]
 
 
 class RuntimeConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):

@@ -27,8 +27,10 @@ def zenoh_config(cfg: BusConfig) -> zenoh.Config:
         conf.insert_json5(path, json.dumps(value))
 
     put("mode", cfg.mode)
-    put("connect/endpoints", [] if cfg.mode == "router" and not cfg.connect else cfg.connect)
-    put("listen/endpoints", cfg.listen)
+    if cfg.connect is not None or not cfg.zenoh_config:
+        put("connect/endpoints", cfg.connect_endpoints())
+    if cfg.listen is not None or not cfg.zenoh_config:
+        put("listen/endpoints", cfg.listen_endpoints())
     put("scouting/multicast/enabled", False)
     put("scouting/gossip/enabled", True)
     put("transport/link/tx/lease", cfg.lease_ms)

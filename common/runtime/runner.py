@@ -93,7 +93,10 @@ def run_live(cls: type[Service], cfg: ServiceConfig) -> int:
         service.start(ctx)
         HealthReporter(ctx, service, lag, cfg.runtime.health_period_s)
         bus.liveliness_token(keys.liveliness(bus.site, name))
-        log.info("%s running on site %r (connect=%s listen=%s)", name, bus.site, cfg.bus.connect, cfg.bus.listen)
+        log.info(
+            "%s running on site %r (connect=%s listen=%s)",
+            name, bus.site, cfg.bus.connect_endpoints(), cfg.bus.listen_endpoints(),
+        )
         ctx.run()
     finally:
         try:

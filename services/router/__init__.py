@@ -9,7 +9,7 @@ from common.runtime import Service, ServiceContext
 
 
 def _router_bus() -> BusConfig:
-    return BusConfig(mode="router", connect=[], listen=["tcp/127.0.0.1:7447"])
+    return BusConfig(mode="router")
 
 
 class RouterConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -25,4 +25,4 @@ class Router(Service):
     def start(self, ctx: ServiceContext) -> None:
         if self.config.bus.mode != "router":
             raise ValueError(f"the router needs bus.mode = 'router', configured {self.config.bus.mode!r}")
-        ctx.log.info("routing on %s", ", ".join(self.config.bus.listen))
+        ctx.log.info("routing on %s", ", ".join(self.config.bus.listen_endpoints()))

@@ -42,6 +42,7 @@ def test_overrides_take_toml_values_and_plain_strings():
     }
     cfg = load_config(None, ServiceConfig, ["bus.mode=client"])
     assert cfg.bus == BusConfig(mode="client")
+    assert cfg.bus.connect_endpoints() == ["tcp/127.0.0.1:7447"]
     with pytest.raises(ConfigError, match="field bus.mode"):
         load_config(None, ServiceConfig, ["bus.mode=satellite"])
     with pytest.raises(ConfigError, match="not of the form"):
