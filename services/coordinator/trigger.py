@@ -11,9 +11,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-AFFECT_STATES: tuple[str, ...] = ("neutral", "focused", "happy", "fatigued", "frustrated", "stressed", "sad")
-AFFECT_CATEGORIES: tuple[str, ...] = ("neutral", "productive", "adverse")
-ADVERSE_STATES: tuple[str, ...] = ("fatigued", "frustrated", "stressed", "sad")
+from common.labels import ADVERSE_STATES, AFFECT_CATEGORIES, AFFECT_STATES
+
+__all__ = ["ADVERSE_STATES", "AFFECT_CATEGORIES", "AFFECT_STATES", "AdverseTrigger", "p_adverse"]
 _ADVERSE_INDICES = tuple(AFFECT_STATES.index(s) for s in ADVERSE_STATES)
 
 
