@@ -15,21 +15,32 @@ asa_python() {
 }
 
 asa_ensure_venv() {
+  # $1: comma-separated extras. Skips the install when pyproject.toml is unchanged and the installed extras
+  # already include the wanted ones (so deploy/up.sh after deploy/test.sh installs nothing).
   local extras="$1"
   local stamp="$ASA_VENV/.asa-installed"
-  local want
-  want="$(sha256sum "$ASA_ROOT/pyproject.toml" | cut -c1-16) [$extras]"
+  local hash have="" wanted
+  hash="$(sha256sum "$ASA_ROOT/pyproject.toml" | cut -c1-16)"
   if [ ! -x "$ASA_PY" ]; then
     echo "deploy: creating $ASA_VENV"
     "$(asa_python)" -m venv "$ASA_VENV"
   fi
-  if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-    echo "deploy: installing affective-shared-autonomy[$extras] into $ASA_VENV (first run takes a few minutes)"
-    "$ASA_PY" -m pip install --quiet --upgrade pip
-    # torch is pinned to 2.13.0 (CPU) in the train extra: a looser pin would pull a multi-GB CUDA build.
-    "$ASA_PY" -m pip install --quiet -e "$ASA_ROOT[$extras]"
-    echo "$want" > "$stamp"
+  if [ -f "$stamp" ] && [ "$(cut -d' ' -f1 "$stamp")" = "$hash" ]; then
+    have="$(cut -d' ' -f2 "$stamp")"
   fi
+  wanted="$(echo "$extras,$have" | tr ',' '\n' | sed '/^$/d' | sort -u | paste -sd, -)"
+  if [ "$have" = "$wanted" ]; then
+    return 0
+  fi
+  echo "deploy: installing affective-shared-autonomy[$wanted] into $ASA_VENV (first run takes a few minutes)"
+  local log="$ASA_VENV/install.log"
+  # torch is pinned to 2.13.0 (CPU) in the train extra: a looser pin would pull a multi-GB CUDA build.
+  if ! { "$ASA_PY" -m pip install --upgrade pip && "$ASA_PY" -m pip install -e "$ASA_ROOT[$wanted]"; } >"$log" 2>&1; then
+    tail -n 30 "$log" >&2
+    echo "deploy: install failed; full log in $log" >&2
+    return 1
+  fi
+  echo "$hash $wanted" > "$stamp"
 }
 
 asa_prepare_models() {
