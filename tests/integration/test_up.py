@@ -67,3 +67,27 @@ def test_up_refuses_a_router_port_in_use(tmp_path):
         )
     assert result.returncode == 2
     assert f"tcp/127.0.0.1:{port} is in use" in result.stderr
+
+
+def test_ctrl_c_stops_up_cleanly_with_exit_zero(tmp_path):
+    import signal
+    import time
+
+    port = free_port()
+    argv = [sys.executable, "-m", "services.cli", "up", "--port", str(port), "--runs-dir", str(tmp_path)]
+    proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 60
+    lines = []
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if "up: router" in line:
+            break
+    else:
+        proc.kill()
+        raise AssertionError("asa up did not come up:\n" + "".join(lines))
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, "".join(lines) + out
+    assert "stopped; exit codes {'router': 0}" in out
+    assert _processes_mentioning(f"127.0.0.1:{port}") == []
