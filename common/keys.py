@@ -144,6 +144,27 @@ def sim_arm_target(site: str, pair: str, role: str) -> str:
     return f"{root(site)}/sim/arm/{_seg(pair, 'pair')}/{_seg(role, 'arm role')}/target"
 
 
+def sim_ble(site: str, device: str, direction: str) -> str:
+    """A simulated BLE link: direction `notify` (peripheral → central) or `write` (central → peripheral)."""
+    return f"{root(site)}/sim/ble/{_seg(device, 'device')}/{_seg(direction, 'direction')}"
+
+
+def sim_serial(site: str, device: str) -> str:
+    return f"{root(site)}/sim/serial/{_seg(device, 'device')}"
+
+
+def sim_face_camera(site: str) -> str:
+    return f"{root(site)}/sim/camera/face"
+
+
+def sim_rgbd_camera(site: str, camera: str) -> str:
+    return f"{root(site)}/sim/camera/rgbd/{_seg(camera, 'camera')}"
+
+
+def annotations(site: str) -> str:
+    return f"{root(site)}/study/annotations"
+
+
 def sim_control(site: str) -> str:
     return f"{root(site)}/sim/control"
 

@@ -32,12 +32,15 @@ from common.messages.raw import (
     RgbdFrame,
     SensorStatus,
 )
+from common.messages.sim import BleNotification, BleWrite, SelfAnnotation, SerialBytes
 
 __all__ = [
     "AffectEstimate",
     "ArmState",
     "AssistEvent",
     "AssistRequest",
+    "BleNotification",
+    "BleWrite",
     "CameraIntrinsics",
     "ControlMode",
     "Delivery",
@@ -57,7 +60,9 @@ __all__ = [
     "PpgBatch",
     "RadarVitals",
     "RgbdFrame",
+    "SelfAnnotation",
     "SensorStatus",
+    "SerialBytes",
     "TargetQuery",
     "TargetReply",
     "TaskEvent",
