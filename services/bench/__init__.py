@@ -29,6 +29,16 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         {"ratio_p50": ("<=", 1.2), "typed_msgs_per_s": (">=", 100_000)},
         baseline="raw-bytes Zenoh round trip on the same sessions, same run",
     ),
+    Benchmark(
+        "arm",
+        "services.arm_controller.bench:run_planning_benchmark",
+        {"plan_p99_ms": ("<=", 5.0)},
+    ),
+    Benchmark(
+        "perception",
+        "services.perception.bench:run_benchmark",
+        {"fps": (">=", 15.0)},
+    ),
 )
 
 
