@@ -196,5 +196,12 @@ def key_table(site: str = "<site>") -> list[tuple[str, str, str]]:
         (target_query(s, "OBJECT", "PAIR"), "TargetQuery → TargetReply (queryable)", "perception"),
         (liveliness(s, "SERVICE"), "liveliness token", "every service"),
         (health(s, "SERVICE"), "Health", "every service"),
+        (annotations(s), "SelfAnnotation", "annotation tool, simulator"),
+        (sim_arm_joints(s, "PAIR", "ROLE"), "ArmState (simulated arm's encoders)", "sim"),
+        (sim_arm_target(s, "PAIR", "ROLE"), "JointCommand (to the simulated arm)", "arm_controller (sim backend)"),
+        (sim_ble(s, "DEVICE", "DIRECTION"), "BleNotification / BleWrite", "sim / sensor_hub (sim BLE)"),
+        (sim_serial(s, "DEVICE"), "SerialBytes (LD6002 UART)", "sim"),
+        (sim_face_camera(s), "FaceFrame (simulated face camera)", "sim"),
+        (sim_rgbd_camera(s, "CAMERA"), "RgbdFrame (simulated overhead camera)", "sim"),
     ]
     return [(k.replace("SITE", site), m, p) for k, m, p in rows]
