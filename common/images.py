@@ -1,0 +1,107 @@
+"""Image payloads of wire messages: JPEG/PNG colour and PNG16/raw16 depth for RgbdFrame, JPEG for FaceFrame.
+
+Shared by every camera driver (RealSense, simulator) and every consumer (perception, estimator, recorder).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from common.messages import CameraIntrinsics, FaceFrame, RgbdFrame
+
+
+class ImageDecodeError(ValueError):
+    """An image payload that cannot be decoded into the size its message states."""
+
+
+def encode_jpeg(rgb: np.ndarray, quality: int = 90) -> bytes:
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise ValueError(f"JPEG encoding failed for an image of shape {rgb.shape}")
+    return buf.tobytes()
+
+
+def decode_jpeg(data: bytes, width: int | None = None, height: int | None = None) -> np.ndarray:
+    """JPEG or PNG bytes → RGB uint8 (H, W, 3); checks the size when given."""
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ImageDecodeError(f"colour image payload ({len(data)} bytes) is not a decodable JPEG/PNG")
+    _check_size(bgr, width, height, "colour image")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _check_size(img: np.ndarray, width: int | None, height: int | None, what: str) -> None:
+    if width is not None and height is not None and img.shape[:2] != (height, width):
+        raise ImageDecodeError(f"{what} is {img.shape[1]}×{img.shape[0]}, the message says {width}×{height}")
+
+
+def encode_rgbd(
+    t_ns: int,
+    camera_id: str,
+    color_rgb: np.ndarray,
+    depth_u16: np.ndarray,
+    depth_scale: float,
+    intrinsics: CameraIntrinsics,
+    *,
+    color_format: str = "jpeg",
+    seq: int = 0,
+) -> RgbdFrame:
+    """Builds an RgbdFrame: colour as JPEG (or PNG / raw RGB8), depth as lossless PNG16."""
+    if depth_u16.dtype != np.uint16 or depth_u16.shape != color_rgb.shape[:2]:
+        raise ValueError(f"depth must be uint16 of the colour's size {color_rgb.shape[:2]}, got {depth_u16.dtype}")
+    if color_format == "jpeg":
+        color = encode_jpeg(color_rgb)
+    elif color_format == "png":
+        color = cv2.imencode(".png", cv2.cvtColor(color_rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    elif color_format == "rgb8":
+        color = np.ascontiguousarray(color_rgb, dtype=np.uint8).tobytes()
+    else:
+        raise ValueError(f"colour format {color_format!r} is not jpeg, png or rgb8")
+    ok, depth_png = cv2.imencode(".png", depth_u16)
+    if not ok:
+        raise ValueError("PNG16 encoding of the depth image failed")
+    h, w = depth_u16.shape
+    return RgbdFrame(
+        t_ns=t_ns,
+        camera_id=camera_id,
+        width=w,
+        height=h,
+        color_format=color_format,  # type: ignore[arg-type]
+        color=color,
+        depth_format="png16",
+        depth=depth_png.tobytes(),
+        depth_scale=depth_scale,
+        intrinsics=intrinsics,
+        seq=seq,
+    )
+
+
+def decode_rgbd(frame: RgbdFrame) -> tuple[np.ndarray, np.ndarray]:
+    """RgbdFrame → (colour RGB uint8 (H, W, 3), depth uint16 (H, W))."""
+    w, h = frame.width, frame.height
+    if frame.color_format == "rgb8":
+        if len(frame.color) != w * h * 3:
+            raise ImageDecodeError(f"rgb8 colour has {len(frame.color)} bytes, need {w * h * 3} for {w}×{h}")
+        color = np.frombuffer(frame.color, np.uint8).reshape(h, w, 3)
+    else:
+        color = decode_jpeg(frame.color, w, h)
+    if frame.depth_format == "raw16":
+        if len(frame.depth) != w * h * 2:
+            raise ImageDecodeError(f"raw16 depth has {len(frame.depth)} bytes, need {w * h * 2} for {w}×{h}")
+        depth = np.frombuffer(frame.depth, "<u2").reshape(h, w)
+    else:
+        depth = cv2.imdecode(np.frombuffer(frame.depth, np.uint8), cv2.IMREAD_UNCHANGED)
+        if depth is None or depth.dtype != np.uint16:
+            raise ImageDecodeError(f"depth payload ({len(frame.depth)} bytes) is not a 16-bit PNG")
+        _check_size(depth, w, h, "depth image")
+    return color, depth
+
+
+def encode_face_frame(t_ns: int, camera_id: str, rgb: np.ndarray, seq: int = 0, quality: int = 85) -> FaceFrame:
+    h, w = rgb.shape[:2]
+    return FaceFrame(t_ns=t_ns, camera_id=camera_id, width=w, height=h, jpeg=encode_jpeg(rgb, quality), seq=seq)
+
+
+def decode_face_frame(frame: FaceFrame) -> np.ndarray:
+    return decode_jpeg(frame.jpeg, frame.width, frame.height)

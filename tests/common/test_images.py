@@ -1,0 +1,46 @@
+import numpy as np
+import pytest
+
+from common.images import ImageDecodeError, decode_face_frame, decode_rgbd, encode_face_frame, encode_rgbd
+from common.messages import CameraIntrinsics
+
+INTR = CameraIntrinsics(width=64, height=48, fx=60.0, fy=60.0, ppx=32.0, ppy=24.0)
+
+
+def _frame():
+    rng = np.random.default_rng(0)
+    color = np.full((48, 64, 3), 128, np.uint8)
+    color[10:20, 10:30] = (200, 30, 30)
+    depth = rng.integers(0, 2000, size=(48, 64), dtype=np.uint16)
+    return color, depth
+
+
+@pytest.mark.parametrize("fmt", ["jpeg", "png", "rgb8"])
+def test_rgbd_frame_round_trip_keeps_depth_exact(fmt):
+    color, depth = _frame()
+    msg = encode_rgbd(1, "overhead", color, depth, 0.001, INTR, color_format=fmt)
+    got_color, got_depth = decode_rgbd(msg)
+    assert np.array_equal(got_depth, depth)  # depth is lossless: millimetres survive exactly
+    err = np.abs(got_color.astype(int) - color.astype(int))
+    if fmt == "jpeg":  # lossy at edges (chroma subsampling); flat regions keep their colour
+        assert err[13:17, 15:25].max() <= 12 and err[30:, 40:].max() <= 12
+    else:
+        assert err.max() == 0
+
+
+def test_rgbd_frame_with_wrong_size_or_garbage_is_refused():
+    color, depth = _frame()
+    msg = encode_rgbd(1, "overhead", color, depth, 0.001, INTR)
+    import msgspec
+
+    with pytest.raises(ImageDecodeError, match="the message says 65×48"):
+        decode_rgbd(msgspec.structs.replace(msg, width=65))
+    with pytest.raises(ImageDecodeError, match="not a 16-bit PNG"):
+        decode_rgbd(msgspec.structs.replace(msg, depth=b"nope"))
+
+
+def test_face_frame_round_trip():
+    color, _ = _frame()
+    msg = encode_face_frame(5, "face", color)
+    assert msg.width == 64 and msg.height == 48
+    assert decode_face_frame(msg).shape == (48, 64, 3)
