@@ -19,6 +19,16 @@ class Command:
 COMMANDS: tuple[Command, ...] = (
     Command("up", "run the router and every service of a deploy profile (default: the simulator)", "services.launcher"),
     Command("router", "the site's Zenoh router (router mode; zenohd is not packaged)", "services.router:Router"),
+    Command(
+        "perception",
+        "the perception box: RGB-D object localization, target cache and queryable",
+        "services.perception.node:Perception",
+    ),
+    Command(
+        "calibrate",
+        "calibration tools: `asa calibrate camera` (camera → arm-base transform)",
+        "services.perception.calibrate_cli",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 

@@ -1,0 +1,6 @@
+import sys
+
+from common.runtime import main_for
+from services.perception.node import Perception
+
+sys.exit(main_for(Perception))

@@ -1,0 +1,95 @@
+"""The target cache (paper §Object Detection and 3D Target Localization): the latest valid position of each
+object, in the camera frame and in every pair's base frame, with its timestamp and confidence. A cached
+target is handed out only while it is fresh; otherwise the request gets a refusal with the reason."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from common.messages import ObjectTarget, TargetReply
+from common.time import NS_PER_S
+
+
+@dataclass(frozen=True, slots=True)
+class CachedTarget:
+    object_name: str
+    t_ns: int
+    p_camera: np.ndarray
+    p_base: dict[str, np.ndarray]  # pair → position in that pair's base frame
+    confidence: float
+
+
+class TargetCache:
+    """Holds targets by object name; `known` is every class the detector can report (others are unknown)."""
+
+    def __init__(self, known: set[str], pairs: tuple[str, ...], freshness_s: float = 0.5, min_change_m: float = 0.002):
+        if not (math.isfinite(freshness_s) and freshness_s > 0):
+            raise ValueError(f"freshness limit must be > 0 s, got {freshness_s}")
+        self.known = set(known)
+        self.pairs = tuple(pairs)
+        self.freshness_s = freshness_s
+        self.min_change_m = min_change_m
+        self._targets: dict[str, CachedTarget] = {}
+        self._published: dict[tuple[str, str], np.ndarray] = {}
+
+    def update(self, target: CachedTarget) -> list[ObjectTarget]:
+        """Stores a valid localization; returns the ObjectTarget messages to publish (only where it moved)."""
+        if not all(np.all(np.isfinite(p)) for p in (target.p_camera, *target.p_base.values())):
+            raise ValueError(f"target {target.object_name!r} has a non-finite position")
+        self._targets[target.object_name] = target
+        out = []
+        for pair, p in target.p_base.items():
+            last = self._published.get((target.object_name, pair))
+            if last is not None and float(np.linalg.norm(p - last)) < self.min_change_m:
+                continue
+            self._published[(target.object_name, pair)] = p
+            out.append(
+                ObjectTarget(
+                    t_ns=target.t_ns,
+                    object_name=target.object_name,
+                    pair=pair,
+                    p_base=[float(v) for v in p],
+                    p_camera=[float(v) for v in target.p_camera],
+                    confidence=target.confidence,
+                    camera_id="",
+                )
+            )
+        return out
+
+    def get(self, object_name: str) -> CachedTarget | None:
+        return self._targets.get(object_name)
+
+    def lookup(self, object_name: str, pair: str, now_ns: int, max_age_s: float | None = None) -> TargetReply:
+        """The latest target of `object_name` in `pair`'s frame, or a refusal saying why not."""
+        limit = self.freshness_s if max_age_s is None else min(max_age_s, self.freshness_s)
+
+        def refuse(reason: str) -> TargetReply:
+            return TargetReply(t_ns=now_ns, object_name=object_name, pair=pair, ok=False, reason=reason)
+
+        if pair not in self.pairs:
+            return refuse(f"unknown pair {pair!r}; calibrated pairs: {', '.join(self.pairs)}")
+        base_name = object_name.rstrip("0123456789").rstrip("_") if object_name not in self.known else object_name
+        if object_name not in self.known and base_name not in self.known:
+            return refuse(f"unknown object {object_name!r}; the detector knows {', '.join(sorted(self.known))}")
+        target = self._targets.get(object_name)
+        if target is None:
+            return refuse(f"object {object_name!r} has not been seen")
+        age_s = (now_ns - target.t_ns) / NS_PER_S
+        if age_s > limit:
+            return refuse(f"target {object_name!r} is {age_s:.2f} s old (limit {limit:.2f} s)")
+        return TargetReply(
+            t_ns=now_ns,
+            object_name=object_name,
+            pair=pair,
+            ok=True,
+            p_base=[float(v) for v in target.p_base[pair]],
+            target_t_ns=target.t_ns,
+            age_s=age_s,
+            confidence=target.confidence,
+        )
+
+    def __len__(self) -> int:
+        return len(self._targets)
