@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import sys
 
-STEPS: tuple[tuple[str, str], ...] = ()  # (description, "module:function") — each returns a status line
+STEPS: tuple[tuple[str, str], ...] = (  # (description, "module:function") — each returns a status line
+    ("default face backbone (fer mini-Xception → ONNX)", "models.face.build_fer:prepare"),
+)
 
 
 def main() -> int:
