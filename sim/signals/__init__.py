@@ -1,0 +1,1 @@
+"""Simulated operator signals at the real sensors' rates and units: Verity PPG and IMU, LD6002 radar vitals."""

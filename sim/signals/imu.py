@@ -1,0 +1,172 @@
+"""Simulated forearm IMU of a Polar Verity Sense: ACC (mG, gravity included), GYRO (deg/s), MAG (Gauss).
+
+The forearm's motion comes from outside (the operator simulator, from the master-arm motion) as a callable
+t_ns → `ForearmState`; `ForearmTrajectory` builds one from sampled poses. World frame: x east, y north, z up.
+A rotation maps sensor-frame vectors to the world frame. Physiological tremor (8–12 Hz, scaled by a
+stress/fatigue factor) is a small angular oscillation of the forearm; its tangential acceleration at the sensor
+follows from it. Each sensor adds a fixed bias and white noise and is quantised like the device's output.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation, RotationSpline
+
+NS_PER_S = 1_000_000_000
+G0 = 9.80665
+# Verity defaults (REFERENCE.md §Polar rates): ACC 52 Hz, GYRO 52 Hz, MAG 50 Hz.
+IMU_RATES_HZ = {"acc": 52.0, "gyro": 52.0, "mag": 50.0}
+# Earth field ≈ 0.5 G, 65° inclination, pointing north and down.
+EARTH_FIELD_GAUSS = np.array([0.0, 0.21, -0.45])
+# Tremor at factor 1: ≈ 1 deg/s RMS per axis, three close sinusoids (they beat, like a real tremor envelope).
+TREMOR_BAND_HZ = (8.0, 12.0)
+TREMOR_DPS = 1.0
+TREMOR_LINES = 3
+# Sensor position relative to the forearm's centre of rotation (elbow), metres, sensor frame.
+LEVER_ARM_M = np.array([0.15, 0.0, 0.0])
+IMU_FAULTS = ("dropout",)
+
+
+@dataclass(frozen=True, slots=True)
+class ForearmState:
+    """Forearm kinematics at n times: orientation, angular velocity (rad/s, sensor frame), linear acceleration
+    of the sensor (m/s², world frame, gravity excluded)."""
+
+    rotation: Rotation
+    angular_velocity: np.ndarray
+    linear_acceleration: np.ndarray
+
+
+ForearmMotion = Callable[[np.ndarray], ForearmState]
+
+
+def still(rotation: Rotation | None = None) -> ForearmMotion:
+    """A forearm at rest in a fixed orientation (identity: sensor axes = world axes)."""
+    rot = Rotation.identity() if rotation is None else rotation
+
+    def state(t_ns: np.ndarray) -> ForearmState:
+        n = len(t_ns)
+        return ForearmState(Rotation.from_quat(np.tile(rot.as_quat(), (n, 1))), np.zeros((n, 3)), np.zeros((n, 3)))
+
+    return state
+
+
+class ForearmTrajectory:
+    """Forearm motion interpolated from sampled poses (≥ 4 samples): a rotation spline for orientation and
+    angular velocity, a cubic spline of positions for acceleration. Outside the samples the pose is held."""
+
+    def __init__(self, t_ns: np.ndarray, rotations: Rotation, positions_m: np.ndarray | None = None) -> None:
+        t = np.asarray(t_ns, dtype=np.int64)
+        if len(t) < 4 or np.any(np.diff(t) <= 0) or len(rotations) != len(t):
+            raise ValueError(f"need ≥ 4 increasing pose times with one rotation each, got {len(t)} / {len(rotations)}")
+        self._t0 = int(t[0])
+        ts = (t - self._t0) / NS_PER_S
+        self._span = (ts[0], ts[-1])
+        self._rot = RotationSpline(ts, rotations)
+        pos = np.zeros((len(t), 3)) if positions_m is None else np.asarray(positions_m, dtype=np.float64)
+        self._pos = CubicSpline(ts, pos, bc_type="natural")
+
+    def __call__(self, t_ns: np.ndarray) -> ForearmState:
+        ts = (np.asarray(t_ns, dtype=np.int64) - self._t0) / NS_PER_S
+        inside = (ts >= self._span[0]) & (ts <= self._span[1])
+        tc = np.clip(ts, *self._span)
+        omega = self._rot(tc, 1) * inside[:, None]
+        acc = self._pos(tc, 2) * inside[:, None]
+        return ForearmState(self._rot(tc), omega, acc)
+
+
+@dataclass(frozen=True, slots=True)
+class ImuChunk:
+    """Samples of one step per sensor: (t_ns (n,) int64, values (n, 3) float64) in Polar units."""
+
+    acc: tuple[np.ndarray, np.ndarray]
+    gyro: tuple[np.ndarray, np.ndarray]
+    mag: tuple[np.ndarray, np.ndarray]
+
+    def items(self) -> list[tuple[str, tuple[np.ndarray, np.ndarray]]]:
+        """(kind, (t_ns, values)) pairs, the way `MotionExtractor.push` takes them."""
+        return [("acc", self.acc), ("gyro", self.gyro), ("mag", self.mag)]
+
+
+class _Tremor:
+    """Tremor angular velocity (rad/s, sensor frame) as a continuous function of time."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._f = rng.uniform(*TREMOR_BAND_HZ, size=(TREMOR_LINES, 3))
+        self._phase = rng.uniform(0, 2 * np.pi, size=(TREMOR_LINES, 3))
+        # Sum of L unit sinusoids has RMS sqrt(L/2): scale to TREMOR_DPS RMS per axis.
+        self._amp = np.deg2rad(TREMOR_DPS) / np.sqrt(TREMOR_LINES / 2)
+
+    def omega(self, t_s: np.ndarray) -> np.ndarray:
+        arg = 2 * np.pi * self._f[None] * t_s[:, None, None] + self._phase[None]
+        return self._amp * np.sin(arg).sum(axis=1)
+
+    def omega_dot(self, t_s: np.ndarray) -> np.ndarray:
+        arg = 2 * np.pi * self._f[None] * t_s[:, None, None] + self._phase[None]
+        return self._amp * (2 * np.pi * self._f[None] * np.cos(arg)).sum(axis=1)
+
+
+class ImuSynth:
+    """Streaming forearm IMU; `step` continues from the previous call on each sensor's own sample grid."""
+
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        *,
+        t0_ns: int = 0,
+        acc_noise_mg: float = 3.0,
+        gyro_noise_dps: float = 0.1,
+        mag_noise_gauss: float = 0.003,
+        bias: bool = True,
+    ) -> None:
+        self._rng = rng
+        self._t0 = int(t0_ns)
+        self._k = dict.fromkeys(IMU_RATES_HZ, 0)
+        self._noise = {"acc": acc_noise_mg, "gyro": gyro_noise_dps, "mag": mag_noise_gauss}
+        scale = 1.0 if bias else 0.0
+        self._bias = {
+            "acc": rng.normal(0.0, 8.0, 3) * scale,
+            "gyro": rng.normal(0.0, 0.3, 3) * scale,
+            "mag": rng.normal(0.0, 0.02, 3) * scale,
+        }
+        self._tremor = _Tremor(rng)
+
+    def step(self, t_end_ns: int, motion: ForearmMotion, tremor: float = 1.0, *, fault: str | None = None) -> ImuChunk:
+        """Samples up to t_end_ns of a forearm moving as `motion`, with tremor scaled by `tremor` (≥ 0)."""
+        if fault is not None and fault not in IMU_FAULTS:
+            raise ValueError(f"unknown IMU fault {fault!r}; choose one of {IMU_FAULTS} or None")
+        if tremor < 0:
+            raise ValueError(f"tremor factor must be ≥ 0, got {tremor}")
+        parts = {}
+        for kind, rate in IMU_RATES_HZ.items():
+            t_ns = self._grid(kind, rate, int(t_end_ns))
+            values = self._measure(kind, t_ns, motion, tremor) if len(t_ns) else np.zeros((0, 3))
+            parts[kind] = (t_ns[:0], values[:0]) if fault == "dropout" else (t_ns, values)
+        return ImuChunk(**parts)
+
+    def _grid(self, kind: str, rate: float, t_end_ns: int) -> np.ndarray:
+        k_end = int(np.floor((t_end_ns - self._t0) * rate / NS_PER_S))
+        k = np.arange(self._k[kind], max(self._k[kind], k_end + 1))
+        self._k[kind] += len(k)
+        return self._t0 + np.rint(k * (NS_PER_S / rate)).astype(np.int64)
+
+    def _measure(self, kind: str, t_ns: np.ndarray, motion: ForearmMotion, tremor: float) -> np.ndarray:
+        state = motion(t_ns)
+        t_s = (t_ns - self._t0) / NS_PER_S
+        if kind == "acc":
+            specific_force = state.linear_acceleration + np.array([0.0, 0.0, G0])
+            tangential = np.cross(tremor * self._tremor.omega_dot(t_s), LEVER_ARM_M)
+            true = (state.rotation.apply(specific_force, inverse=True) + tangential) * (1000.0 / G0)
+            quantum = 1.0
+        elif kind == "gyro":
+            true = np.rad2deg(state.angular_velocity + tremor * self._tremor.omega(t_s))
+            quantum = 0.01
+        else:
+            true = state.rotation.apply(np.tile(EARTH_FIELD_GAUSS, (len(t_ns), 1)), inverse=True)
+            quantum = 0.001
+        noisy = true + self._bias[kind] + self._rng.normal(0.0, self._noise[kind], true.shape)
+        return np.round(noisy / quantum) * quantum
