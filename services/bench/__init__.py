@@ -35,6 +35,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         {"plan_p99_ms": ("<=", 5.0)},
     ),
     Benchmark(
+        "sensors",
+        "services.sensor_hub.bench:run_benchmark",
+        {"ppg_frames_per_s": (">=", 20_000)},
+    ),
+    Benchmark(
         "perception",
         "services.perception.bench:run_benchmark",
         {"fps": (">=", 15.0)},
