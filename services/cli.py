@@ -20,6 +20,11 @@ COMMANDS: tuple[Command, ...] = (
     Command("up", "run the router and every service of a deploy profile (default: the simulator)", "services.launcher"),
     Command("router", "the site's Zenoh router (router mode; zenohd is not packaged)", "services.router:Router"),
     Command(
+        "sensor_hub",
+        "the operator station's sensors: 2× Polar Verity Sense (BLE), LD6002 radar, face camera",
+        "services.sensor_hub.node:SensorHub",
+    ),
+    Command(
         "perception",
         "the perception box: RGB-D object localization, target cache and queryable",
         "services.perception.node:Perception",

@@ -95,7 +95,10 @@ def run_live(cls: type[Service], cfg: ServiceConfig) -> int:
         bus.liveliness_token(keys.liveliness(bus.site, name))
         log.info(
             "%s running on site %r (connect=%s listen=%s)",
-            name, bus.site, cfg.bus.connect_endpoints(), cfg.bus.listen_endpoints(),
+            name,
+            bus.site,
+            cfg.bus.connect_endpoints(),
+            cfg.bus.listen_endpoints(),
         )
         ctx.run()
     finally:
