@@ -34,6 +34,16 @@ COMMANDS: tuple[Command, ...] = (
         "calibration tools: `asa calibrate camera` (camera → arm-base transform)",
         "services.perception.calibrate_cli",
     ),
+    Command(
+        "record",
+        "the recorder: every message of the site into MCAP (Foxglove-readable, replayable)",
+        "services.recorder.node:Recorder",
+    ),
+    Command(
+        "replay",
+        "republish a recording on the bus with its original timing (--speed X | --fast)",
+        "services.recorder.replay",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 

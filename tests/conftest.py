@@ -1,4 +1,4 @@
-"""Fixtures for the integration tests; the harness itself is in harness.py."""
+"""Shared fixtures: `site` runs real Zenoh processes on a free loopback port (see tests/integration/harness.py)."""
 
 from __future__ import annotations
 

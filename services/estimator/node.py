@@ -1,0 +1,140 @@
+"""The estimator service: raw samples → causal features, face token and fused affect estimates at 10 Hz.
+
+Runs the fusion in ONNX Runtime on the CPU; reloads the model when its file changes.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from common import keys
+from common.bus import Mode
+from common.config import ServiceConfig
+from common.images import ImageDecodeError, decode_face_frame
+from common.messages import AffectEstimate, FaceFrame, FaceToken, ImuBatch, PpgBatch, RadarVitals, SensorStatus
+from common.runtime import Service, ServiceContext
+from services.estimator.core import EstimatorCore
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+class EstimatorConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    operator: str = "p01"
+    model_path: str = "models/estimator/fusion.onnx"
+    face_heads_path: str = ""  # trained face heads (.npz); empty = the model directory's face_heads.npz if present
+    rate_hz: float = 10.0
+    ppg_rate_hz: float = 55.0
+    physio_window_s: float = 10.0
+    motion_window_s: float = 2.0
+    face_horizon_s: float = 2.0
+    reload_check_s: float = 1.0
+
+
+def _resolve(path: str) -> Path:
+    p = Path(path)
+    return p if p.is_absolute() else REPO_ROOT / p
+
+
+class Estimator(Service):
+    """Publishes AffectEstimate on `asa/<site>/affect/<operator>` with per-modality availability."""
+
+    name = "estimator"
+    Config = EstimatorConfig
+
+    def start(self, ctx: ServiceContext) -> None:
+        cfg: EstimatorConfig = self.config  # type: ignore[assignment]
+        if not 0 < cfg.rate_hz <= 100:
+            raise ValueError(f"estimator.rate_hz must be in (0, 100], got {cfg.rate_hz}")
+        from services.estimator.face import FaceEncoder, FaceHeads, FaceHeadWeights, FaceWindow
+        from services.estimator.fusion.runtime import FusionModel
+
+        self.ctx = ctx
+        self.model_path = _resolve(cfg.model_path)
+        self.fusion = FusionModel.load(self.model_path)
+        self._model_mtime = os.stat(self.model_path).st_mtime_ns
+        self.encoder = FaceEncoder.default()
+        heads_path = (
+            _resolve(cfg.face_heads_path) if cfg.face_heads_path else self.model_path.with_name("face_heads.npz")
+        )
+        dim = self.encoder.backbone.embedding_dim
+        weights = (
+            FaceHeadWeights.load(heads_path, embedding_dim=dim)
+            if heads_path.exists()
+            else FaceHeadWeights.untrained(dim)
+        )
+        window = FaceWindow(FaceHeads(weights), horizon_s=cfg.face_horizon_s)
+        self.core = EstimatorCore(
+            cfg.operator, self.fusion, window, cfg.ppg_rate_hz, cfg.physio_window_s, cfg.motion_window_s,
+            backbone_id=type(self.encoder.backbone).__name__,
+        )  # fmt: skip
+        site = ctx.site
+        # streams: every batch matters for the causal windows (a dropped one is a gap), so FIFO with room
+        ctx.subscribe(keys.ppg(site, "*"), PpgBatch, lambda k, m: self.core.on_ppg(m), mode=Mode.FIFO, capacity=64)
+        ctx.subscribe(
+            keys.imu(site, "*", "*"), ImuBatch, lambda k, m: self.core.on_imu(m), mode=Mode.FIFO, capacity=128
+        )
+        ctx.subscribe(keys.radar(site), RadarVitals, lambda k, m: self.core.on_radar(m), mode=Mode.FIFO, capacity=32)
+        ctx.subscribe(
+            keys.sensor_status(site, "*"), SensorStatus, lambda k, m: self.core.on_sensor_status(m), capacity=16
+        )
+        ctx.subscribe(keys.face_frame(site), FaceFrame, self.on_face_frame, capacity=1)  # newest frame only
+        self.pub_affect = ctx.publisher(keys.affect(site, cfg.operator), AffectEstimate)
+        self.pub_face = ctx.publisher(keys.face_token(site, cfg.operator), FaceToken)
+        self.estimates = 0
+        self.unavailable = 0
+        self.face_errors = 0
+        self.reloads = 0
+        ctx.every(1.0 / cfg.rate_hz, self.tick)
+        ctx.every(cfg.reload_check_s, self.check_model_file)
+
+    def on_face_frame(self, _key: str, frame: FaceFrame) -> None:
+        try:
+            rgb = decode_face_frame(frame)
+        except ImageDecodeError as exc:
+            self.face_errors += 1
+            self.ctx.log.warning("face frame %d dropped: %s", frame.seq, exc)
+            return
+        self.core.on_face(frame.t_ns, self.encoder.observe(rgb))
+
+    def tick(self, now_ns: int) -> None:
+        out = self.core.estimate(now_ns)
+        self.pub_affect.put(out.estimate)
+        self.pub_face.put(out.face)
+        site, op = self.ctx.site, self.core.operator
+        if out.physio is not None:
+            self.ctx.publish(keys.physio_features(site, op), out.physio)
+        for m in out.motion:
+            self.ctx.publish(keys.motion_features(site, op, m.side), m)
+        self.estimates += 1
+        self.unavailable += not out.estimate.available
+
+    def check_model_file(self, _now_ns: int) -> None:
+        """Reloads the fusion model when its file is replaced (a new export); keeps the old one on failure."""
+        from services.estimator.fusion.runtime import FusionModel
+
+        try:
+            mtime = os.stat(self.model_path).st_mtime_ns
+        except OSError:
+            return
+        if mtime == self._model_mtime:
+            return
+        self._model_mtime = mtime
+        try:
+            self.fusion = FusionModel.load(self.model_path)
+        except (OSError, ValueError) as exc:
+            self.ctx.log.error(
+                "new model file %s refused, keeping %s: %s", self.model_path, self.core.fusion.model_id, exc
+            )
+            return
+        self.core.fusion = self.fusion
+        self.reloads += 1
+        self.ctx.log.info("reloaded fusion model %s", self.fusion.model_id)
+
+    def health_extra(self) -> dict[str, float]:
+        return {
+            "estimates": float(self.estimates),
+            "unavailable_estimates": float(self.unavailable),
+            "face_decode_errors": float(self.face_errors),
+            "model_reloads": float(self.reloads),
+        }

@@ -1,0 +1,111 @@
+"""The recorder: every message under `asa/<site>/**` into MCAP files that open in Foxglove and replay."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from pathlib import Path
+
+import msgspec
+
+from common import keys
+from common.bus import Mode, RawMessage
+from common.bus.keyexpr import intersects
+from common.codec import DecodeError, decode_any
+from common.config import ServiceConfig
+from common.messages import TaskEvent
+from common.runtime import Service, ServiceContext
+from services.recorder.writer import RecordingWriter
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+class RecorderConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    directory: str = "runs/recordings"
+    name: str = ""  # file prefix; empty = recording-<UTC timestamp>
+    # relative to asa/<site>/; the simulator's byte-level links are recorded in decoded form under raw/ already
+    exclude: list[str] = msgspec.field(default_factory=lambda: ["sim/ble/**", "sim/serial/**"])
+    flush_s: float = 0.5  # a kill -9 loses at most this much
+    max_bytes: int = 2 << 30
+    max_duration_s: float = 3600.0
+    participant: str = ""
+    group: str = ""
+    config_files: list[str] = msgspec.field(default_factory=lambda: ["deploy/config/*.toml"])
+    model_manifest: str = "models/estimator/fusion.json"
+    capacity: int = 8192
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def session_metadata(cfg: RecorderConfig, site: str) -> dict[str, str]:
+    meta = {
+        "site": site,
+        "participant": cfg.participant,
+        "group": cfg.group,
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    for pattern in cfg.config_files:
+        for path in sorted(REPO_ROOT.glob(pattern)):
+            meta[f"config:{path.relative_to(REPO_ROOT)}"] = _sha256(path)
+    manifest = REPO_ROOT / cfg.model_manifest
+    if manifest.exists():
+        info = json.loads(manifest.read_text())
+        meta["model_id"] = str(info.get("model_id", ""))
+        meta["model_manifest_sha256"] = _sha256(manifest)
+    return meta
+
+
+class Recorder(Service):
+    """Subscribes to everything (raw, undecoded), decodes each payload once, writes JSON + schema to MCAP."""
+
+    name = "recorder"
+    Config = RecorderConfig
+
+    def start(self, ctx: ServiceContext) -> None:
+        cfg: RecorderConfig = self.config  # type: ignore[assignment]
+        if cfg.flush_s <= 0 or cfg.flush_s > 1.0:
+            raise ValueError(f"recorder.flush_s must be in (0, 1] s (a kill may lose that much), got {cfg.flush_s}")
+        self.ctx = ctx
+        directory = Path(cfg.directory)
+        if not directory.is_absolute():
+            directory = REPO_ROOT / directory
+        name = cfg.name or time.strftime("recording-%Y%m%d-%H%M%S", time.gmtime())
+        self.writer = RecordingWriter(
+            directory, name, session_metadata(cfg, ctx.site), cfg.max_bytes, cfg.max_duration_s
+        )
+        root = keys.root(ctx.site)
+        self.exclude = [f"{root}/{e}" for e in cfg.exclude]
+        self.undecodable = 0
+        self.excluded = 0
+        ctx.subscribe(keys.everything(ctx.site), None, self.on_raw, mode=Mode.FIFO, capacity=cfg.capacity)
+        ctx.every(cfg.flush_s, lambda _t: self.writer.flush())
+
+    def on_raw(self, raw: RawMessage) -> None:
+        if any(intersects(e, raw.key) for e in self.exclude):
+            self.excluded += 1
+            return
+        try:
+            msg = decode_any(raw.payload, raw.encoding, raw.key)
+        except DecodeError as exc:
+            self.undecodable += 1
+            if self.undecodable <= 5:
+                self.ctx.log.warning("not recorded: %s", exc)
+            return
+        self.writer.write(raw.key, msg, raw.t_recv_ns)
+        if isinstance(msg, TaskEvent) and msg.kind == "start":
+            trial = {"participant": msg.participant, "group": msg.group, "task": str(msg.task), "trial": str(msg.trial)}
+            self.writer.add_metadata("asa.trial", {**trial, "t_ns": str(msg.t_ns)})
+
+    def stop(self) -> None:
+        self.writer.close()
+
+    def health_extra(self) -> dict[str, float]:
+        return {
+            "messages": float(self.writer.total_messages),
+            "files": float(len(self.writer.paths)),
+            "undecodable": float(self.undecodable),
+            "excluded": float(self.excluded),
+        }
