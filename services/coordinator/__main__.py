@@ -1,0 +1,6 @@
+import sys
+
+from common.runtime import main_for
+from services.coordinator.node import Coordinator
+
+sys.exit(main_for(Coordinator))
