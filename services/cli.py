@@ -44,6 +44,16 @@ COMMANDS: tuple[Command, ...] = (
         "republish a recording on the bus with its original timing (--speed X | --fast)",
         "services.recorder.replay",
     ),
+    Command(
+        "coordinator",
+        "the assist coordinator: assistance policy per group, trigger, assist episodes",
+        "services.coordinator.node:Coordinator",
+    ),
+    Command(
+        "trial",
+        "experimenter console: publish a trial start/end/error/exit or an operator stop on the live bus",
+        "services.coordinator.console",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 

@@ -40,6 +40,12 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         {"ppg_frames_per_s": (">=", 20_000)},
     ),
     Benchmark(
+        "coordinator",
+        "services.coordinator.bench:run_benchmark",
+        {"latency_p99_ms": ("<=", 5.0), "peak_rss_bytes": ("<=", 150e6)},
+        baseline="estimate published → AssistRequest received over Zenoh, coordinator live in a subprocess",
+    ),
+    Benchmark(
         "perception",
         "services.perception.bench:run_benchmark",
         {"fps": (">=", 15.0)},
