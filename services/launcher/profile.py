@@ -12,7 +12,8 @@ PROFILE_DIR = Path(__file__).resolve().parents[2] / "deploy" / "profiles"
 
 
 class ServiceEntry(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    name: str  # the `asa` subcommand that runs it
+    name: str  # the service name (its liveliness token, its log file)
+    command: list[str] = msgspec.field(default_factory=list)  # the `asa` subcommand; default [name]
     config: str | None = None  # relative to the repository root
     args: list[str] = msgspec.field(default_factory=list)
     required: bool = True  # the stack is "up" only when this service's liveliness token is seen

@@ -37,7 +37,7 @@ class Child:
 
 
 def child_argv(entry: ServiceEntry, profile: Profile, router_endpoint: str) -> list[str]:
-    argv = [sys.executable, "-m", "services.cli", entry.name]
+    argv = [sys.executable, "-m", "services.cli", *(entry.command or [entry.name])]
     if entry.config:
         argv += ["--config", str(REPO_ROOT / entry.config)]
     argv += ["--set", f"bus.site={profile.site!r}"]

@@ -44,7 +44,7 @@ def test_every_profile_loads_and_names_existing_commands_and_configs(path):
     profile = load_profile(str(path))
     names = {c.name for c in COMMANDS}
     for entry in profile.services:
-        assert entry.name in names
+        assert (entry.command or [entry.name])[0] in names
         if entry.config:
             assert (REPO / entry.config).exists(), entry.config
 
