@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import shutil
 import signal
 import socket
 import sys
@@ -14,6 +16,8 @@ from pathlib import Path
 from common import keys
 from common.bus import open_zenoh
 from common.config import BusConfig, ConfigError
+from common.labels import GROUPS
+from services.launcher.monitor import StackMonitor, format_summary
 from services.launcher.profile import Profile, load_profile
 from services.launcher.supervisor import REPO_ROOT, Supervisor
 
@@ -22,10 +26,18 @@ log = logging.getLogger("asa.up")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", default="sim", help="deploy profile name (deploy/profiles/NAME.toml) or path")
-    parser.add_argument("--for", dest="duration_s", type=float, default=None, metavar="SECONDS",
-                        help="stop after this many seconds (default: run until Ctrl-C)")
+    parser.add_argument(
+        "--for",
+        dest="duration_s",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="stop after this many seconds (default: run until Ctrl-C)",
+    )
     parser.add_argument("--port", type=int, default=None, help="router TCP port on 127.0.0.1 (overrides the profile)")
     parser.add_argument("--runs-dir", default=str(REPO_ROOT / "runs"), help="where runs/<timestamp>/ goes")
+    parser.add_argument("--group", choices=GROUPS, default=None, help="the simulated participant's group (A|B|C)")
+    parser.add_argument("--seed", type=int, default=None, help="the simulation's seed")
 
 
 def _endpoint(profile: Profile, port: int | None) -> str:
@@ -64,6 +76,42 @@ def _wait_until_up(bus, sup: Supervisor, profile: Profile, stop: threading.Event
     return not missing
 
 
+def _watch(sup: Supervisor, monitor: StackMonitor, stop: threading.Event, duration_s: float | None) -> bool:
+    """Until Ctrl-C or the duration: one refreshing status line on a terminal, a line every 10 s otherwise."""
+    ok = True
+    tty = sys.stdout.isatty()
+    deadline = None if duration_s is None else time.monotonic() + duration_s
+    last_line = 0.0
+    while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+        for child in sup.exited():
+            print(file=sys.stdout)
+            log.error("%s exited with %s:\n%s", child.name, child.exits[-1], sup.log_tail(child))
+            ok = False
+        now = time.monotonic()
+        if tty:
+            line = monitor.status_line()
+            width = shutil.get_terminal_size((120, 20)).columns - 1
+            sys.stdout.write("\r" + line[:width].ljust(width))
+            sys.stdout.flush()
+        elif now - last_line >= 10.0:
+            print(f"asa up: {monitor.status_line()}", flush=True)
+            last_line = now
+        stop.wait(0.5)
+    if tty:
+        sys.stdout.write("\n")
+    return ok
+
+
+def _write_summary(run_dir: Path, summary: dict) -> None:
+    recordings = sorted(run_dir.glob("*.mcap"))
+    summary["recording"] = str(recordings[0]) if len(recordings) == 1 else [str(p) for p in recordings] or None
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    text = format_summary(summary)
+    (run_dir / "summary.txt").write_text(text + "\n")
+    print(text)
+    print(f"summary: {run_dir / 'summary.json'}")
+
+
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="asa up: %(message)s", stream=sys.stdout)
     try:
@@ -79,27 +127,28 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
 
-    sup = Supervisor(profile, run_dir, endpoint)
+    sup = Supervisor(profile, run_dir, endpoint, {"group": args.group, "seed": args.seed})
     sup.start_all()  # before any Zenoh session exists in this process: never fork after opening one
     log.info("profile %s: %d services, router %s, logs in %s", args.profile, len(sup.children), endpoint, run_dir)
     ok = False
     bus = None
+    summary: dict | None = None
     try:
         bus = open_zenoh(BusConfig(site=profile.site, connect=[endpoint], listen=["tcp/127.0.0.1:0"]))
         ok = _wait_until_up(bus, sup, profile, stop)
         if ok:
             log.info("up: %s", ", ".join(c.name for c in sup.children))
-            deadline = None if args.duration_s is None else time.monotonic() + args.duration_s
-            while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
-                for child in sup.exited():
-                    log.error("%s exited with %s:\n%s", child.name, child.exits[-1], sup.log_tail(child))
-                    ok = False
-                stop.wait(0.2)
+            monitor = StackMonitor(bus, profile.site)
+            t_up = time.monotonic()
+            ok = _watch(sup, monitor, stop, args.duration_s)
+            summary = monitor.summary(time.monotonic() - t_up)
     finally:
         if bus is not None:
             bus.close()
         codes = sup.stop_all()
     bad = {name: code for name, code in codes.items() if code not in (0, None)}
+    if summary is not None:
+        _write_summary(run_dir, summary)
     log.info("stopped; exit codes %s; logs in %s", codes, run_dir)
     if bad:
         log.error("services that did not stop cleanly: %s", bad)

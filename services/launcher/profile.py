@@ -16,6 +16,8 @@ class ServiceEntry(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fie
     command: list[str] = msgspec.field(default_factory=list)  # the `asa` subcommand; default [name]
     config: str | None = None  # relative to the repository root
     args: list[str] = msgspec.field(default_factory=list)
+    # config field → `asa up` option it takes its value from ("group", "seed", "run_dir")
+    from_up: dict[str, str] = msgspec.field(default_factory=dict)
     required: bool = True  # the stack is "up" only when this service's liveliness token is seen
 
 

@@ -36,7 +36,9 @@ class Child:
         return self.proc is not None and self.proc.poll() is None
 
 
-def child_argv(entry: ServiceEntry, profile: Profile, router_endpoint: str) -> list[str]:
+def child_argv(
+    entry: ServiceEntry, profile: Profile, router_endpoint: str, up_values: dict[str, object] | None = None
+) -> list[str]:
     argv = [sys.executable, "-m", "services.cli", *(entry.command or [entry.name])]
     if entry.config:
         argv += ["--config", str(REPO_ROOT / entry.config)]
@@ -45,17 +47,25 @@ def child_argv(entry: ServiceEntry, profile: Profile, router_endpoint: str) -> l
         argv += ["--set", f'bus.listen=["{router_endpoint}"]']
     else:
         argv += ["--set", f'bus.connect=["{router_endpoint}"]']
+    for field_name, option in entry.from_up.items():
+        value = (up_values or {}).get(option)
+        if value is not None:
+            argv += ["--set", f"{field_name}={value!r}" if isinstance(value, str) else f"{field_name}={value}"]
     return argv + list(entry.args)
 
 
 class Supervisor:
     """Owns the children: a child notices its parent's death (ASA_PARENT_PID) and stops itself."""
 
-    def __init__(self, profile: Profile, run_dir: Path, router_endpoint: str):
+    def __init__(
+        self, profile: Profile, run_dir: Path, router_endpoint: str, up_values: dict[str, object] | None = None
+    ):
         self.profile = profile
         self.run_dir = run_dir
+        values = {"run_dir": str(run_dir), **(up_values or {})}
         self.children = [
-            Child(e, child_argv(e, profile, router_endpoint), run_dir / f"{e.name}.log") for e in profile.services
+            Child(e, child_argv(e, profile, router_endpoint, values), run_dir / f"{e.name}.log")
+            for e in profile.services
         ]
 
     def spawn(self, child: Child) -> None:

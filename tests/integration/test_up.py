@@ -37,6 +37,12 @@ def test_up_for_a_few_seconds_exits_zero_and_leaves_no_orphans(tmp_path):
     assert "up: router" in result.stdout
     (run_dir,) = list(tmp_path.iterdir())
     assert "router stopped" in (run_dir / "router.log").read_text()
+    import json
+
+    summary = json.loads((run_dir / "summary.json").read_text())
+    for field in ("episodes", "estimates", "latency_ms", "recording", "services"):
+        assert field in summary
+    assert summary["episodes"]["triggered"] == 0 and "rate_hz" in summary["estimates"]
     assert _processes_mentioning(f"127.0.0.1:{port}") == []
 
 
