@@ -74,6 +74,7 @@ def _round_trips(bus, n: int, warmup: int) -> tuple[np.ndarray, np.ndarray]:
 
     raw_pub = bus.session.declare_publisher(PING_RAW, **_stream_qos(zenoh))
     payload = encode(_sample_msg(0))
+
     def once(put: Callable[[], None], got: threading.Event, what: str) -> float:
         got.clear()
         t0 = time.perf_counter_ns()
