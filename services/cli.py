@@ -54,6 +54,17 @@ COMMANDS: tuple[Command, ...] = (
         "experimenter console: publish a trial start/end/error/exit or an operator stop on the live bus",
         "services.coordinator.console",
     ),
+    Command(
+        "train",
+        "train the fusion estimator (simulated data or a study folder) and export it to ONNX",
+        "services.estimator.training.cli:TRAIN",
+    ),
+    Command("export", "export a fusion checkpoint to ONNX with its manifest", "services.estimator.training.cli:EXPORT"),
+    Command(
+        "train-face-heads",
+        "train the face pooling and CORAL heads on DAiSEE-format labels",
+        "services.estimator.training.cli:FACE_HEADS",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 

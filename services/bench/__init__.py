@@ -46,6 +46,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         baseline="estimate published → AssistRequest received over Zenoh, coordinator live in a subprocess",
     ),
     Benchmark(
+        "fusion",
+        "services.estimator.fusion.bench:run_benchmark",
+        {"fusion_p99_ms": ("<=", 1.0)},
+    ),
+    Benchmark(
         "perception",
         "services.perception.bench:run_benchmark",
         {"fps": (">=", 15.0)},
