@@ -65,6 +65,11 @@ COMMANDS: tuple[Command, ...] = (
         "train the face pooling and CORAL heads on DAiSEE-format labels",
         "services.estimator.training.cli:FACE_HEADS",
     ),
+    Command(
+        "estimator",
+        "the estimator: causal physiology/motion features, face token, masked-attention fusion (ONNX)",
+        "services.estimator.node:Estimator",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 

@@ -151,8 +151,9 @@ class EstimatorCore:
     def _motion_token(self, side: str, t_ns: int, reasons: dict[str, str]) -> MotionFeatures | None:
         feats = self.motion[side].features(t_ns)
         down = self._sensor_down(f"polar:{side}")
-        if down or not feats.mask.any():
-            reasons[f"motion_{side}"] = down or "no IMU samples in the window"
+        acc_coverage = float(feats.values[feats.names.index("acc_coverage")])
+        if down or acc_coverage < MIN_COVERAGE:
+            reasons[f"motion_{side}"] = down or f"ACC coverage {acc_coverage:.0%} of the window"
             return None
         return feats
 

@@ -15,6 +15,8 @@ from common.images import ImageDecodeError, decode_face_frame
 from common.messages import AffectEstimate, FaceFrame, FaceToken, ImuBatch, PpgBatch, RadarVitals, SensorStatus
 from common.runtime import Service, ServiceContext
 from services.estimator.core import EstimatorCore
+from services.estimator.motion import MOTION_FEATURE_NAMES
+from services.estimator.physio import PHYSIO_FEATURE_NAMES
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -51,19 +53,23 @@ class Estimator(Service):
 
         self.ctx = ctx
         self.model_path = _resolve(cfg.model_path)
-        self.fusion = FusionModel.load(self.model_path)
-        self._model_mtime = os.stat(self.model_path).st_mtime_ns
         self.encoder = FaceEncoder.default()
-        heads_path = (
-            _resolve(cfg.face_heads_path) if cfg.face_heads_path else self.model_path.with_name("face_heads.npz")
-        )
+        default_heads = self.model_path.with_name("face_heads.npz")
+        heads_path = _resolve(cfg.face_heads_path) if cfg.face_heads_path else default_heads
         dim = self.encoder.backbone.embedding_dim
-        weights = (
-            FaceHeadWeights.load(heads_path, embedding_dim=dim)
-            if heads_path.exists()
-            else FaceHeadWeights.untrained(dim)
-        )
-        window = FaceWindow(FaceHeads(weights), horizon_s=cfg.face_horizon_s)
+        if heads_path.exists():
+            weights = FaceHeadWeights.load(heads_path, embedding_dim=dim)
+        else:
+            weights = FaceHeadWeights.untrained(dim)
+        heads = FaceHeads(weights)
+        self._load_args = {
+            "physio_names": PHYSIO_FEATURE_NAMES,
+            "motion_names": MOTION_FEATURE_NAMES,
+            "face_dim": heads.token_dim,
+        }
+        self.fusion = FusionModel.load(self.model_path, **self._load_args)
+        self._model_mtime = os.stat(self.model_path).st_mtime_ns
+        window = FaceWindow(heads, horizon_s=cfg.face_horizon_s)
         self.core = EstimatorCore(
             cfg.operator, self.fusion, window, cfg.ppg_rate_hz, cfg.physio_window_s, cfg.motion_window_s,
             backbone_id=type(self.encoder.backbone).__name__,
@@ -121,7 +127,7 @@ class Estimator(Service):
             return
         self._model_mtime = mtime
         try:
-            self.fusion = FusionModel.load(self.model_path)
+            self.fusion = FusionModel.load(self.model_path, **self._load_args)
         except (OSError, ValueError) as exc:
             self.ctx.log.error(
                 "new model file %s refused, keeping %s: %s", self.model_path, self.core.fusion.model_id, exc
