@@ -6,13 +6,14 @@ Runs the fusion in ONNX Runtime on the CPU; reloads the model when its file chan
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 from common import keys
 from common.bus import Mode
 from common.config import ServiceConfig
 from common.images import ImageDecodeError, decode_face_frame
-from common.messages import AffectEstimate, FaceFrame, FaceToken, ImuBatch, PpgBatch, RadarVitals, SensorStatus
+from common.messages import AffectEstimate, FaceFrame, FaceToken, ImuBatch, Message, PpgBatch, RadarVitals, SensorStatus
 from common.runtime import Service, ServiceContext
 from services.estimator.core import EstimatorCore
 from services.estimator.motion import MOTION_FEATURE_NAMES
@@ -76,10 +77,8 @@ class Estimator(Service):
         )  # fmt: skip
         site = ctx.site
         # streams: every batch matters for the causal windows (a dropped one is a gap), so FIFO with room
-        ctx.subscribe(keys.ppg(site, "*"), PpgBatch, lambda k, m: self.core.on_ppg(m), mode=Mode.FIFO, capacity=64)
-        ctx.subscribe(
-            keys.imu(site, "*", "*"), ImuBatch, lambda k, m: self.core.on_imu(m), mode=Mode.FIFO, capacity=128
-        )
+        ctx.subscribe(keys.ppg(site, "*"), PpgBatch, self._fed(self.core.on_ppg), mode=Mode.FIFO, capacity=64)
+        ctx.subscribe(keys.imu(site, "*", "*"), ImuBatch, self._fed(self.core.on_imu), mode=Mode.FIFO, capacity=128)
         ctx.subscribe(keys.radar(site), RadarVitals, lambda k, m: self.core.on_radar(m), mode=Mode.FIFO, capacity=32)
         ctx.subscribe(
             keys.sensor_status(site, "*"), SensorStatus, lambda k, m: self.core.on_sensor_status(m), capacity=16
@@ -91,8 +90,27 @@ class Estimator(Service):
         self.unavailable = 0
         self.face_errors = 0
         self.reloads = 0
-        ctx.every(1.0 / cfg.rate_hz, self.tick)
+        self.period_ns = round(1e9 / cfg.rate_hz)
+        self._last_estimate_ns = 0
+        # estimates follow the data (the batch that completes a period triggers one, so the latency from a
+        # sample's arrival is processing time, not the wait for a timer); the timer covers silent sensors
+        ctx.every(1.0 / cfg.rate_hz / 2, self._on_timer)
         ctx.every(cfg.reload_check_s, self.check_model_file)
+
+    def _fed(self, push: Callable[[Message], None]) -> Callable[[str, Message], None]:
+        def handler(_key: str, msg: Message) -> None:
+            push(msg)
+            self._maybe_estimate(self.ctx.now_ns())
+
+        return handler
+
+    def _maybe_estimate(self, now_ns: int) -> None:
+        if now_ns - self._last_estimate_ns >= self.period_ns:
+            self._last_estimate_ns = now_ns
+            self.tick(now_ns)
+
+    def _on_timer(self, now_ns: int) -> None:
+        self._maybe_estimate(now_ns)
 
     def on_face_frame(self, _key: str, frame: FaceFrame) -> None:
         try:
