@@ -70,6 +70,11 @@ COMMANDS: tuple[Command, ...] = (
         "the estimator: causal physiology/motion features, face token, masked-attention fusion (ONNX)",
         "services.estimator.node:Estimator",
     ),
+    Command(
+        "arm_controller",
+        "the arm controller: manual relay of both pairs, assist trajectories with handover, safety stops",
+        "services.arm_controller.node:ArmController",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 

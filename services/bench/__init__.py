@@ -31,8 +31,9 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     ),
     Benchmark(
         "arm",
-        "services.arm_controller.bench:run_planning_benchmark",
-        {"plan_p99_ms": ("<=", 5.0)},
+        "services.arm_controller.bench_live:run_arm_benchmark",
+        {"plan_p99_ms": ("<=", 5.0), "relay_hz_min": (">=", 200.0), "assist_latency_p99_ms": ("<=", 30.0)},
+        baseline="planning in process; relay and assist over Zenoh with the arm controller live in a subprocess",
     ),
     Benchmark(
         "sensors",
