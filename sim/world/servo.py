@@ -1,0 +1,108 @@
+"""Rate-limited second-order position servos for arm joints and the parallel gripper (dt-stepped, no clock)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim.world.config import GRIPPER_MAX_M, ServoConfig
+
+SETTLE_RAD = 1e-9
+SETTLE_RAD_S = 1e-6
+
+
+class JointServo:
+    """Joint positions that follow a target under per-joint speed and acceleration bounds.
+
+    Each substep asks for the speed min(v_max, v_stop, gain·|e|) towards the target, v_stop being the
+    fastest speed that can still brake to a stop at the target (≈ √(2·a_max·|e|)), and changes the velocity
+    by at most a_max·h.
+    Targets are clamped into the joint limits; `clamped` names the joints whose last target was outside them.
+    """
+
+    def __init__(self, config: ServoConfig, lower: np.ndarray, upper: np.ndarray, q0: np.ndarray) -> None:
+        self._v_max = np.asarray(config.v_max, dtype=float)
+        self._a_max = np.asarray(config.a_max, dtype=float)
+        self._gain = config.gain_per_s
+        self._max_h = config.max_substep_s
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.q = np.clip(np.asarray(q0, dtype=float), self.lower, self.upper)
+        self.dq = np.zeros_like(self.q)
+        self.target = self.q.copy()
+        self.clamped: tuple[int, ...] = ()
+
+    def set_target(self, q_target: np.ndarray) -> None:
+        q_target = np.asarray(q_target, dtype=float)
+        if q_target.shape != self.q.shape or not np.all(np.isfinite(q_target)):
+            raise ValueError(f"joint target must be {self.q.size} finite angles (rad), got {q_target!r}")
+        outside = (q_target < self.lower) | (q_target > self.upper)
+        self.clamped = tuple(int(j) for j in np.flatnonzero(outside))
+        self.target = np.minimum(np.maximum(q_target, self.lower), self.upper)
+
+    def hold(self) -> None:
+        """Make the current position the target (the servo then brakes to a stop there)."""
+        self.target = self.q.copy()
+        self.clamped = ()
+
+    @property
+    def at_rest(self) -> bool:
+        """At the target with zero speed (exactly: see the snap in `_substep`)."""
+        return bool(np.array_equal(self.q, self.target) and not self.dq.any())
+
+    def step(self, dt: float) -> None:
+        if self.at_rest:
+            return
+        n = max(1, math.ceil(dt / self._max_h - 1e-9))
+        h = dt / n
+        dv_max = self._a_max * h
+        half = 0.5 * dv_max
+        for _ in range(n):
+            self._substep(h, dv_max, half)
+
+    def _substep(self, h: float, dv_max: np.ndarray, half: np.ndarray) -> None:
+        e = self.target - self.q
+        distance = np.abs(e)
+        # fastest speed that still stops at the target braking at a_max in steps of h: v²/2a + v·h/2 = |e|
+        stop = np.sqrt(half * half + 2.0 * self._a_max * distance) - half
+        speed = np.minimum(np.minimum(self._v_max, stop), self._gain * distance)
+        dv = np.minimum(np.maximum(np.sign(e) * speed - self.dq, -dv_max), dv_max)
+        self.dq = self.dq + dv
+        self.q = self.q + self.dq * h
+        # settle exactly once within rounding of the target, so a resting arm's pose (and image) stops changing
+        settled = (np.abs(self.target - self.q) < SETTLE_RAD) & (np.abs(self.dq) < SETTLE_RAD_S)
+        if settled.any():
+            self.q[settled] = self.target[settled]
+            self.dq[settled] = 0.0
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        return self.target - self.q
+
+
+class GripperServo:
+    """Gripper opening (m) moving at a bounded speed towards its target, within [stop, 0.08].
+
+    `stop` is the width of a grasped object: the fingers close on it and go no further.
+    """
+
+    def __init__(self, speed_m_s: float, opening_m: float) -> None:
+        self._speed = speed_m_s
+        self.opening = float(np.clip(opening_m, 0.0, GRIPPER_MAX_M))
+        self.target = self.opening
+        self.stop = 0.0
+
+    def set_target(self, opening_m: float) -> None:
+        if not math.isfinite(opening_m):
+            raise ValueError(f"gripper target must be a finite opening (m), got {opening_m!r}")
+        self.target = min(max(float(opening_m), 0.0), GRIPPER_MAX_M)
+
+    def set_stop(self, width_m: float | None) -> None:
+        self.stop = 0.0 if width_m is None else float(np.clip(width_m, 0.0, GRIPPER_MAX_M))
+        self.opening = max(self.opening, self.stop)
+
+    def step(self, dt: float) -> None:
+        reach = self._speed * dt
+        move = min(max(self.target - self.opening, -reach), reach)
+        self.opening = min(max(self.opening + move, self.stop), GRIPPER_MAX_M)
