@@ -75,6 +75,11 @@ COMMANDS: tuple[Command, ...] = (
         "the arm controller: manual relay of both pairs, assist trajectories with handover, safety stops",
         "services.arm_controller.node:ArmController",
     ),
+    Command(
+        "analyze",
+        "study metrics and figures: state proportions, surveys, estimator comparison, report",
+        "services.study.cli",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 

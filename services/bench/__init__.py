@@ -52,6 +52,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         {"fusion_p99_ms": ("<=", 1.0)},
     ),
     Benchmark(
+        "sim-world",
+        "sim.bench_world:run_benchmark",
+        {"render_ms_p50": ("<=", 3.0), "world_step_us": ("<=", 200.0)},
+    ),
+    Benchmark(
         "perception",
         "services.perception.bench:run_benchmark",
         {"fps": (">=", 15.0)},
