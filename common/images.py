@@ -46,8 +46,10 @@ def encode_rgbd(
     *,
     color_format: str = "jpeg",
     seq: int = 0,
+    depth_raw: bool = False,
 ) -> RgbdFrame:
-    """Builds an RgbdFrame: colour as JPEG (or PNG / raw RGB8), depth as lossless PNG16."""
+    """Builds an RgbdFrame: colour as JPEG (or PNG / raw RGB8), depth as lossless PNG16 (or raw16, for
+    in-process links where compression only costs time)."""
     if depth_u16.dtype != np.uint16 or depth_u16.shape != color_rgb.shape[:2]:
         raise ValueError(f"depth must be uint16 of the colour's size {color_rgb.shape[:2]}, got {depth_u16.dtype}")
     if color_format == "jpeg":
@@ -58,9 +60,13 @@ def encode_rgbd(
         color = np.ascontiguousarray(color_rgb, dtype=np.uint8).tobytes()
     else:
         raise ValueError(f"colour format {color_format!r} is not jpeg, png or rgb8")
-    ok, depth_png = cv2.imencode(".png", depth_u16)
-    if not ok:
-        raise ValueError("PNG16 encoding of the depth image failed")
+    if depth_raw:
+        depth_bytes = np.ascontiguousarray(depth_u16, dtype="<u2").tobytes()
+    else:
+        ok, png = cv2.imencode(".png", depth_u16, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+        if not ok:
+            raise ValueError("PNG16 encoding of the depth image failed")
+        depth_bytes = png.tobytes()
     h, w = depth_u16.shape
     return RgbdFrame(
         t_ns=t_ns,
@@ -69,8 +75,8 @@ def encode_rgbd(
         height=h,
         color_format=color_format,  # type: ignore[arg-type]
         color=color,
-        depth_format="png16",
-        depth=depth_png.tobytes(),
+        depth_format="raw16" if depth_raw else "png16",
+        depth=depth_bytes,
         depth_scale=depth_scale,
         intrinsics=intrinsics,
         seq=seq,

@@ -80,6 +80,12 @@ COMMANDS: tuple[Command, ...] = (
         "study metrics and figures: state proportions, surveys, estimator comparison, report",
         "services.study.cli",
     ),
+    Command("sim", "the simulator: 'sim run' live, 'sim study' batch, 'sim calibration' files", "sim.cli"),
+    Command(
+        "dashboard",
+        "the live dashboard: operator view (camera, assist banner, stop), experimenter view (timelines, health)",
+        "services.dashboard.node:Dashboard",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 

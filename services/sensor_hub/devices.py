@@ -36,6 +36,9 @@ from services.sensor_hub.threads import DeviceThread
 
 log = logging.getLogger("asa.sensor_hub")
 
+# Scale factors of the simulated Verity's streams (sim/links.py frames them): GYRO in 0.01 deg/s steps.
+SIM_PMD_FACTORS = {"ppg": 1.0, "acc": 1.0, "gyro": 0.01, "mag": 1.0}
+
 
 class HubDevice(ABC):
     """One device of the hub, with its availability (published as SensorStatus)."""
@@ -172,8 +175,8 @@ class SimPolarDevice(HubDevice):
             OffsetEstimator(window=config.offset_window, jump_threshold_ns=int(config.clock_jump_ms * 1e6))
         )
         for kind in config.enabled_streams:
-            # the simulated firmware reports no factor in its start response: 1.0 (REFERENCE.md §Polar)
-            self.decoder.configure(kind, factor=1.0, sample_rate_hz=_rate(config, kind))
+            # what the simulated Verity's start responses report (1.0 where it gives no factor)
+            self.decoder.configure(kind, factor=SIM_PMD_FACTORS[kind.value], sample_rate_hz=_rate(config, kind))
 
     def start(self, ctx: ServiceContext, sink: SampleSink) -> None:
         def on_notify(_key: str, note: BleNotification) -> None:

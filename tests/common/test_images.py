@@ -16,9 +16,10 @@ def _frame():
 
 
 @pytest.mark.parametrize("fmt", ["jpeg", "png", "rgb8"])
-def test_rgbd_frame_round_trip_keeps_depth_exact(fmt):
+@pytest.mark.parametrize("depth_raw", [False, True])
+def test_rgbd_frame_round_trip_keeps_depth_exact(fmt, depth_raw):
     color, depth = _frame()
-    msg = encode_rgbd(1, "overhead", color, depth, 0.001, INTR, color_format=fmt)
+    msg = encode_rgbd(1, "overhead", color, depth, 0.001, INTR, color_format=fmt, depth_raw=depth_raw)
     got_color, got_depth = decode_rgbd(msg)
     assert np.array_equal(got_depth, depth)  # depth is lossless: millimetres survive exactly
     err = np.abs(got_color.astype(int) - color.astype(int))

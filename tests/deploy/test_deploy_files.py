@@ -68,3 +68,14 @@ def test_readme_shows_the_two_commands_first_and_the_whole_key_table():
     assert "deploy/up.sh" in first_block and "deploy/test.sh" in first_block
     for key, message, publisher in key_table("<site>"):
         assert f"| `{key}` | {message} | {publisher} |" in readme
+
+
+def test_every_service_config_in_deploy_loads_into_its_service_config():
+    from common.config import load_config
+    from services.cli import COMMANDS, _resolve
+
+    services = {c.name: _resolve(c.target) for c in COMMANDS if ":" in c.target}
+    for path in sorted((REPO / "deploy/config").glob("*.toml")):
+        cls = services.get(path.stem)
+        if cls is not None and hasattr(cls, "Config"):
+            load_config(path, cls.Config)

@@ -1,0 +1,1 @@
+"""The live dashboard: operator and experimenter views of the bus in a local web page."""
