@@ -97,20 +97,20 @@ def _paper_tasks() -> list[TaskOffsets]:
         TaskOffsets(
             task=1,
             name="blocks into the pink cup",
-            approach_offset=(0.0, 0.0, 0.05),
-            objects={"pink_cup": (0.0, 0.0, 0.06)},
+            approach_offset=(0.0, 0.0, 0.02),
+            objects={"pink_cup": (0.0, 0.0, 0.05)},
         ),
         TaskOffsets(
             task=2,
             name="test tubes into the rack",
-            approach_offset=(0.0, 0.0, 0.06),
-            objects={"tube_rack": (0.0, 0.0, 0.06)},
+            approach_offset=(0.0, 0.0, 0.03),
+            objects={"tube_rack": (0.0, 0.0, 0.03)},
         ),
         TaskOffsets(
             task=3,
             name="red block into a held test tube",
-            approach_offset=(0.0, 0.0, 0.05),
-            objects={"test_tube": (0.0, 0.0, 0.06)},
+            approach_offset=(0.0, 0.0, 0.02),
+            objects={"test_tube": (0.0, 0.0, 0.03)},
         ),
     ]
 

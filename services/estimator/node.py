@@ -91,7 +91,7 @@ class Estimator(Service):
         self.face_errors = 0
         self.reloads = 0
         self.period_ns = round(1e9 / cfg.rate_hz)
-        self._last_estimate_ns = 0
+        self._next_due_ns = 0
         # estimates follow the data (the batch that completes a period triggers one, so the latency from a
         # sample's arrival is processing time, not the wait for a timer); the timer covers silent sensors
         ctx.every(1.0 / cfg.rate_hz / 2, self._on_timer)
@@ -105,9 +105,13 @@ class Estimator(Service):
         return handler
 
     def _maybe_estimate(self, now_ns: int) -> None:
-        if now_ns - self._last_estimate_ns >= self.period_ns:
-            self._last_estimate_ns = now_ns
-            self.tick(now_ns)
+        if now_ns < self._next_due_ns:
+            return
+        # keep the 10 Hz grid on average: the next estimate is due one period after this one was due
+        self._next_due_ns += self.period_ns
+        if self._next_due_ns <= now_ns:
+            self._next_due_ns = now_ns + self.period_ns
+        self.tick(now_ns)
 
     def _on_timer(self, now_ns: int) -> None:
         self._maybe_estimate(now_ns)

@@ -19,6 +19,7 @@ from common import keys
 from common.bus import Bus, Mode
 from common.messages import AffectEstimate, AssistEvent, ControlMode, Health, JointCommand, TaskEvent
 
+_MODE_NAMES = ("manual", "aligning", "assist", "holding", "stopped")  # the arm controller's mode_<pair> codes
 _MAX_SAMPLES = 20_000  # latency samples kept per stage (bounded: a long run keeps the newest)
 
 
@@ -133,6 +134,11 @@ class StackMonitor:
     def _on_health(self, _k: str, m: Health) -> None:
         with self._lock:
             self.health[m.service] = m
+            if m.service == "arm_controller":  # modes change rarely: the health report carries the current one
+                for pair in ("left", "right"):
+                    code = m.extra.get(f"mode_{pair}")
+                    if code is not None and 0 <= int(code) < len(_MODE_NAMES):
+                        self.modes[pair] = _MODE_NAMES[int(code)]
 
     def _on_liveliness(self, key: str, alive: bool) -> None:
         with self._lock:
@@ -177,7 +183,11 @@ class StackMonitor:
                 for name, h in sorted(self.health.items())
             }
             arm = self.health.get("arm_controller")
-            relay = {k.split(".")[1]: v for k, v in (arm.extra.items() if arm else ()) if k.startswith("relay_hz.")}
+            relay = {
+                k.removeprefix("relay_hz_"): v
+                for k, v in (arm.extra.items() if arm else ())
+                if k.startswith("relay_hz_")
+            }
             return {
                 "duration_s": round(elapsed_s, 1),
                 "trials_completed": self.trials_done,

@@ -22,15 +22,15 @@ def test_deploy_config_decodes_to_the_paper_setup():
     assert (cfg.affect.theta, cfg.affect.hold_s, cfg.affect.max_gap_s, cfg.affect.cooldown_s) == (0.5, 1.0, 0.5, 10.0)
     assert cfg.episode.level == "medium" and cfg.episode.target_query_timeout_s == 0.2
     assert [t.task for t in cfg.tasks] == [1, 2, 3]
-    assert cfg.task_offsets(1).offset_for("red_block") == (0.0, 0.0, 0.05)
+    assert cfg.task_offsets(1).offset_for("red_block") == (0.0, 0.0, 0.02)
     assert cfg == CoordinatorConfig()  # running without a file behaves like the deployed file
 
 
 def test_object_instances_use_their_class_offset_and_unknown_objects_the_task_offset():
     task2 = CoordinatorConfig().task_offsets(2)
-    assert task2.offset_for("tube_rack") == (0.0, 0.0, 0.06)
-    assert task2.offset_for("tube_rack_1") == (0.0, 0.0, 0.06)
-    assert task2.offset_for("test_tube_4") == (0.0, 0.0, 0.06)
+    assert task2.offset_for("tube_rack") == (0.0, 0.0, 0.03)
+    assert task2.offset_for("tube_rack_1") == (0.0, 0.0, 0.03)
+    assert task2.offset_for("test_tube_4") == (0.0, 0.0, 0.03)
 
 
 def test_participant_policy_overrides_the_group_policy():

@@ -45,7 +45,7 @@ def test_assist_request_carries_fresh_target_offset_of_the_object_class_and_medi
     assert req.episode_id == f"{PARTICIPANT}-t1r1-e1"
     assert (req.pair, req.object_name, req.level, req.policy) == ("right", "pink_cup", "medium", "affect")
     assert req.p_object == OBJECT_XYZ
-    assert req.approach_offset == [0.0, 0.0, 0.06]  # pink_cup's own offset, not task 1's [0, 0, 0.05]
+    assert req.approach_offset == [0.0, 0.0, 0.05]  # pink_cup's own offset, not task 1's [0, 0, 0.02]
     assert req.target_t_ns == rig.perception.queries[-1].t_ns - round(rig.perception.age_s * 1e9)
     [query] = rig.perception.queries
     assert (query.object_name, query.pair, query.max_age_s) == ("pink_cup", "right", 0.5)

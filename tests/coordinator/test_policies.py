@@ -137,7 +137,7 @@ def test_geometry_fires_when_the_tcp_lingers_near_the_subgoal_for_the_dwell_time
     assert ev.policy == "geometry" and ev.p_adverse is None
     assert "lingered 3.0 s within 0.06 m of 'red_block'" in ev.reason
     [req] = rig.requests
-    assert (req.pair, req.object_name, req.approach_offset) == ("left", "red_block", [0.0, 0.0, 0.05])
+    assert (req.pair, req.object_name, req.approach_offset) == ("left", "red_block", [0.0, 0.0, 0.02])
 
 
 def test_geometry_dwell_restarts_on_task_progress():

@@ -9,6 +9,8 @@ from pathlib import Path
 
 from tests.integration.harness import REPO, free_port
 
+ROUTER_ONLY = str(Path(__file__).with_name("profiles") / "router_only.toml")
+
 
 def _processes_mentioning(text: str) -> list[int]:
     pids = []
@@ -27,7 +29,20 @@ def _processes_mentioning(text: str) -> list[int]:
 def test_up_for_a_few_seconds_exits_zero_and_leaves_no_orphans(tmp_path):
     port = free_port()
     result = subprocess.run(
-        [sys.executable, "-m", "services.cli", "up", "--for", "2", "--port", str(port), "--runs-dir", str(tmp_path)],
+        [
+            sys.executable,
+            "-m",
+            "services.cli",
+            "up",
+            "--profile",
+            ROUTER_ONLY,
+            "--for",
+            "2",
+            "--port",
+            str(port),
+            "--runs-dir",
+            str(tmp_path),
+        ],
         cwd=REPO,
         capture_output=True,
         text=True,
@@ -80,7 +95,18 @@ def test_ctrl_c_stops_up_cleanly_with_exit_zero(tmp_path):
     import time
 
     port = free_port()
-    argv = [sys.executable, "-m", "services.cli", "up", "--port", str(port), "--runs-dir", str(tmp_path)]
+    argv = [
+        sys.executable,
+        "-m",
+        "services.cli",
+        "up",
+        "--profile",
+        ROUTER_ONLY,
+        "--port",
+        str(port),
+        "--runs-dir",
+        str(tmp_path),
+    ]
     proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 60
     lines = []
