@@ -45,7 +45,9 @@ class PolarLink:
             return []
         mtype, frame_type, ref_bits, per_frame, scale = FRAMING[kind]
         times, rows = self._pending[kind]
-        raw = np.rint(np.asarray(values, np.float64) * scale).astype(np.int64)
+        # a real sensor saturates at its ADC range: ±2^(bits−1) − 1 (a jerk of the simulated hand can exceed it)
+        limit = 2 ** (ref_bits - 1) - 1
+        raw = np.clip(np.rint(np.asarray(values, np.float64) * scale), -limit, limit).astype(np.int64)
         if kind == "mag":  # type 1 carries a 4th channel: calibration status 3 = calibrated
             raw = np.column_stack([raw[:, :3], np.full(len(raw), 3)])
         times.append(np.asarray(t_ns, np.int64))

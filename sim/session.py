@@ -82,7 +82,7 @@ class _ForearmTrack:
         self.p: deque[np.ndarray] = deque(maxlen=maxlen)
 
     def add(self, t_ns: int, T: np.ndarray) -> None:
-        if self.t and t_ns <= self.t[-1]:
+        if self.t and t_ns - self.t[-1] < 20_000_000:  # 50 Hz of poses is plenty for forearm motion
             return
         self.t.append(t_ns)
         self.R.append(T[:3, :3].copy())
@@ -115,19 +115,22 @@ class SimSession:
     def __init__(self, plan: SessionPlan, t0_ns: int):
         self.plan = plan
         idx = int("".join(ch for ch in plan.participant if ch.isdigit()) or 0)
-        self.rng = np.random.default_rng([plan.seed, GROUPS.index(plan.group), idx])
+        # one stream per part, so that (say) the face camera's rate never changes what the hands do
+        streams = np.random.SeedSequence([plan.seed, GROUPS.index(plan.group), idx]).spawn(9)
+        rng = [np.random.default_rng(s) for s in streams]
+        self.rng = rng[0]  # traits, trials, affect, annotations
         self.world = World(load_world_config())
         self.tasks_cfg = load_tasks_config()
         self.op_cfg = load_operator_config()
         self.traits = sample_traits(self.rng, plan.participant, self.op_cfg.population)
         self.fatigue = Fatigue(self.traits.fatigability, self.op_cfg.fatigue)
-        self.hands = HandsPlanner(self.traits, self.rng, self.op_cfg.hands, self.op_cfg.errors, self.world.kinematics)
-        self.physio = PhysioDriver(self.traits, self.op_cfg.physiology, self.rng)
-        self.face = FaceDriver(self.traits, self.op_cfg.face, self.rng)
+        self.hands = HandsPlanner(self.traits, rng[1], self.op_cfg.hands, self.op_cfg.errors, self.world.kinematics)
+        self.physio = PhysioDriver(self.traits, self.op_cfg.physiology, rng[2])
+        self.face = FaceDriver(self.traits, self.op_cfg.face, rng[3])
         self.camera = RgbdCamera(load_camera_config(), self.world.base_poses())
-        self.ppg = {s: PpgSynth(plan.ppg_rate_hz, self.rng, t0_ns=t0_ns) for s in SIDES}
-        self.imu = {s: ImuSynth(self.rng, t0_ns=t0_ns) for s in SIDES}
-        self.radar = RadarSynth(self.rng, t0_ns=t0_ns)
+        self.ppg = {s: PpgSynth(plan.ppg_rate_hz, rng[4 + i], t0_ns=t0_ns) for i, s in enumerate(SIDES)}
+        self.imu = {s: ImuSynth(rng[6 + i], t0_ns=t0_ns) for i, s in enumerate(SIDES)}
+        self.radar = RadarSynth(rng[8], t0_ns=t0_ns)
         self.polar = {s: PolarLink(f"sim-polar-{s}") for s in SIDES}
         self.radar_link = RadarLink()
         self.forearm = {s: _ForearmTrack() for s in SIDES}

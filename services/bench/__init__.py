@@ -52,6 +52,12 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         {"fusion_p99_ms": ("<=", 1.0)},
     ),
     Benchmark(
+        "sim",
+        "sim.bench_session:run_benchmark",
+        {"realtime_factor": (">=", 60.0)},
+        baseline="one participant's session alone: signals, face 10 Hz, RGB-D 15 Hz, slaves following masters",
+    ),
+    Benchmark(
         "sim-world",
         "sim.bench_world:run_benchmark",
         {"render_ms_p50": ("<=", 3.0), "world_step_us": ("<=", 200.0)},

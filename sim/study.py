@@ -1,0 +1,330 @@
+"""`asa sim study`: the paper's study in batch — participants in groups A/B/C doing tasks × trials — on the
+in-process bus with every service's real core, writing the study dataset layout and the estimator's inputs.
+
+Each participant runs on its own in-process network under a virtual clock (`sim.stack`); participants run in
+parallel across cores (spawned processes) and each one's results land in `OUT/parts/<participant>/` first,
+so an interrupted study resumes where it stopped. The merged dataset (participants, trials, annotations,
+predictions CSVs and `windows.npz` for `asa train --data OUT`) goes to OUT.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from common import keys
+from common.bus import InProcNetwork, Mode
+from common.labels import GROUPS
+from common.messages import (
+    AffectEstimate,
+    FaceToken,
+    MotionFeatureVector,
+    PhysioFeatureVector,
+    SelfAnnotation,
+    TaskEvent,
+)
+
+# Batch rates: what the study needs, not what the live demo shows (perception only matters for assists,
+# and its targets stay fresh at a few frames per second).
+BATCH_SIM = ["camera_hz=4.0", "face_hz=5.0", "arm_state_hz=50.0", "rest_s=2.0", "repeat=false"]
+BATCH_ARM = ["control.rate_hz=100.0", "control.state_publish_hz=20.0", "relay.max_step_rad=0.03"]
+
+
+@dataclass
+class ParticipantRun:
+    """What one participant's run collects from the bus."""
+
+    participant: str
+    group: str
+    trials: list[dict] = field(default_factory=list)
+    annotations: list[dict] = field(default_factory=list)
+    predictions: list[dict] = field(default_factory=list)
+    windows: dict[str, list] = field(default_factory=lambda: {k: [] for k in _WINDOW_KEYS})
+    episodes: dict[str, int] = field(default_factory=dict)
+    current: tuple[int, int] | None = None
+    t0_ns: int = 0
+    last_progress: float = 0.0
+    _physio: PhysioFeatureVector | None = None
+    _motion: dict[str, MotionFeatureVector] = field(default_factory=dict)
+    _face: FaceToken | None = None
+    physio_names: list[str] = field(default_factory=list)
+    motion_names: list[str] = field(default_factory=list)
+    backbone: str = ""
+
+
+_WINDOW_KEYS = (
+    "participant",
+    "group",
+    "task",
+    "trial",
+    "t_s",
+    "face",
+    "face_available",
+    "physio",
+    "physio_mask",
+    "motion",
+    "motion_mask",
+)
+
+
+def _collect(run: ParticipantRun, network: InProcNetwork) -> None:
+    bus = network.session()
+    site = network.site
+
+    def on_task(_k: str, ev: TaskEvent) -> None:
+        if ev.kind == "start":
+            run.current, run.t0_ns, run.last_progress = (ev.task, ev.trial), ev.t_ns, 0.0
+        elif run.current is not None:
+            run.last_progress = ev.progress
+            if ev.kind in ("end", "stop", "exit"):
+                run.trials.append(
+                    {"participant": run.participant, "group": run.group, "task": ev.task, "trial": ev.trial,
+                     "duration_s": (ev.t_ns - run.t0_ns) / 1e9, "completion": ev.progress}
+                )  # fmt: skip
+                run.current = None
+
+    def on_annotation(_k: str, a: SelfAnnotation) -> None:
+        run.annotations.append(
+            {
+                "participant": a.participant,
+                "group": a.group,
+                "task": a.task,
+                "trial": a.trial,
+                "t_s": a.t_s,
+                "state": a.state,
+            }
+        )
+
+    def on_estimate(_k: str, e: AffectEstimate) -> None:
+        if run.current is None or not e.available:
+            return
+        task, trial = run.current
+        t_s = (e.t_ns - run.t0_ns) / 1e9
+        run.predictions.append(
+            {
+                "participant": run.participant,
+                "group": run.group,
+                "task": task,
+                "trial": trial,
+                "t_s": t_s,
+                "p": e.p_states,
+                "r": e.r_categories,
+            }
+        )
+        _window(run, task, trial, t_s, e.t_ns)
+
+    bus.subscribe(keys.task_events(site), TaskEvent, on_task, mode=Mode.FIFO, capacity=1024)
+    bus.subscribe(keys.annotations(site), SelfAnnotation, on_annotation, mode=Mode.FIFO, capacity=1024)
+    bus.subscribe(keys.affect(site, "*"), AffectEstimate, on_estimate, mode=Mode.FIFO, capacity=1024)
+    bus.subscribe(
+        keys.physio_features(site, "*"), PhysioFeatureVector, lambda k, m: setattr(run, "_physio", m), capacity=4
+    )
+    bus.subscribe(keys.face_token(site, "*"), FaceToken, lambda k, m: setattr(run, "_face", m), capacity=4)
+    bus.subscribe(
+        keys.motion_features(site, "*", "*"),
+        MotionFeatureVector,
+        lambda k, m: run._motion.__setitem__(m.side, m),
+        capacity=8,
+    )
+
+
+def _window(run: ParticipantRun, task: int, trial: int, t_s: float, t_ns: int) -> None:
+    """The estimator's inputs at this estimate (its feature messages share the estimate's t_ns)."""
+    w = run.windows
+    physio = run._physio if run._physio is not None and run._physio.t_ns == t_ns else None
+    face = run._face if run._face is not None and run._face.t_ns == t_ns else None
+    if physio is not None:
+        run.physio_names = physio.names
+    motion_rows, motion_masks = [], []
+    for side in ("left", "right"):
+        m = run._motion.get(side)
+        if m is not None and m.t_ns == t_ns:
+            run.motion_names = m.names
+            motion_rows.append(m.values)
+            motion_masks.append(m.mask)
+        else:
+            motion_rows.append(None)
+            motion_masks.append(None)
+    w["participant"].append(run.participant)
+    w["group"].append(run.group)
+    w["task"].append(task)
+    w["trial"].append(trial)
+    w["t_s"].append(t_s)
+    w["face"].append(face.embedding + face.context if face is not None and face.available else None)
+    w["face_available"].append(bool(face is not None and face.available))
+    w["physio"].append(physio.values if physio is not None else None)
+    w["physio_mask"].append(physio.mask if physio is not None else None)
+    w["motion"].append(motion_rows)
+    w["motion_mask"].append(motion_masks)
+    if face is not None:
+        run.backbone = face.backbone
+
+
+def run_participant(participant: str, group: str, seed: int, tasks: list[int], trials: int, out: Path) -> Path:
+    """Runs one participant's whole schedule in batch and writes its part of the study."""
+    import logging
+
+    from sim.stack import start_stack
+
+    logging.basicConfig(level=logging.ERROR)
+    network = InProcNetwork("study")
+    run = ParticipantRun(participant, group)
+    _collect(run, network)
+    sim = [
+        f"participant={participant!r}",
+        f"group={group!r}",
+        f"seed={seed}",
+        f"tasks={tasks}",
+        f"trials_per_task={trials}",
+        *BATCH_SIM,
+    ]
+    stack = start_stack(
+        network, overrides={"sim": sim, "arm_controller": BATCH_ARM, "estimator": [f"operator={participant!r}"]}
+    )
+    t0 = time.perf_counter()
+    simulated = stack.run_until_done(max_s=len(tasks) * trials * 240.0)
+    network.run_for(1.0)  # the last trial's annotations
+    coordinator = stack.services["coordinator"].service
+    run.episodes = dict(coordinator.health_extra()) if hasattr(coordinator, "health_extra") else {}
+    stack.close()
+    part = out / "parts" / participant
+    _write_part(run, part, {"simulated_s": simulated, "wall_s": time.perf_counter() - t0})
+    return part
+
+
+def _write_part(run: ParticipantRun, part: Path, timing: dict) -> None:
+    part.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(part / "windows.npz", **_window_arrays(run))
+    doc = {
+        "participant": run.participant, "group": run.group, "trials": run.trials, "annotations": run.annotations,
+        "predictions": run.predictions, "episodes": run.episodes, "timing": timing,
+        "physio_names": run.physio_names, "motion_names": run.motion_names, "backbone": run.backbone,
+    }  # fmt: skip
+    (part / "part.json").write_text(json.dumps(doc))
+
+
+def _window_arrays(run: ParticipantRun) -> dict[str, np.ndarray]:
+    w = run.windows
+    n = len(w["t_s"])
+    n_p = len(run.physio_names) or 16
+    n_m = len(run.motion_names) or 22
+    d_f = next((len(f) for f in w["face"] if f is not None), 144)
+    face = np.zeros((n, d_f), np.float32)
+    physio = np.zeros((n, n_p), np.float32)
+    physio_mask = np.zeros((n, n_p), bool)
+    motion = np.zeros((n, 2, n_m), np.float32)
+    motion_mask = np.zeros((n, 2, n_m), bool)
+    for i in range(n):
+        if w["face"][i] is not None:
+            face[i] = w["face"][i]
+        if w["physio"][i] is not None:
+            physio[i], physio_mask[i] = w["physio"][i], w["physio_mask"][i]
+        for s in range(2):
+            if w["motion"][i][s] is not None:
+                motion[i, s], motion_mask[i, s] = w["motion"][i][s], w["motion_mask"][i][s]
+    return {
+        "participant": np.array(w["participant"], dtype=str), "group": np.array(w["group"], dtype=str),
+        "task": np.array(w["task"], dtype=np.int64), "trial": np.array(w["trial"], dtype=np.int64),
+        "t_s": np.array(w["t_s"], dtype=np.float64), "face": face,
+        "face_available": np.array(w["face_available"], bool),
+        "physio": physio, "physio_mask": physio_mask, "motion": motion, "motion_mask": motion_mask,
+        "physio_names": np.array(run.physio_names, dtype=str), "motion_names": np.array(run.motion_names, dtype=str),
+        "backbone": np.array(run.backbone),
+    }  # fmt: skip
+
+
+def merge(out: Path) -> dict:
+    """Merges every participant's part into the study dataset layout in `out`."""
+    from services.study.dataset import StudyDataset, write_dataset
+    from services.study.tables import AnnotationRow, ParticipantRow, PredictionRow, TrialRow
+
+    parts = sorted((out / "parts").glob("*/part.json"))
+    docs = [json.loads(p.read_text()) for p in parts]
+    ds = StudyDataset.from_rows(
+        participants=[ParticipantRow(d["participant"], d["group"]) for d in docs],
+        trials=[TrialRow(**t) for d in docs for t in d["trials"]],
+        annotations=[AnnotationRow(**a) for d in docs for a in d["annotations"] if _has_trial(a, d)],
+        predictions=[
+            PredictionRow(
+                p["participant"], p["group"], p["task"], p["trial"], p["t_s"], tuple(p["p"]), tuple(p["r"]), "fusion"
+            )
+            for d in docs
+            for p in d["predictions"]
+            if _has_trial(p, d)
+        ],
+    )
+    write_dataset(out, ds)
+    arrays = [dict(np.load(p.parent / "windows.npz")) for p in parts]
+    merged = {k: np.concatenate([a[k] for a in arrays]) for k in _WINDOW_KEYS}
+    first = arrays[0]
+    merged.update(physio_names=first["physio_names"], motion_names=first["motion_names"], backbone=first["backbone"])
+    np.savez_compressed(out / "windows.npz", **merged)
+    summary = {
+        "participants": len(docs),
+        "trials": sum(len(d["trials"]) for d in docs),
+        "annotations": sum(len(d["annotations"]) for d in docs),
+        "windows": len(merged["t_s"]),
+        "simulated_s": round(sum(d["timing"]["simulated_s"] for d in docs), 1),
+        "participant_wall_s": round(sum(d["timing"]["wall_s"] for d in docs), 1),
+        "episodes": {
+            k: sum(d["episodes"].get(k, 0) for d in docs)
+            for k in ("episodes_completed", "episodes_aborted", "episodes_refused")
+        },
+    }
+    (out / "study.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _has_trial(row: dict, doc: dict) -> bool:
+    return any(t["task"] == row["task"] and t["trial"] == row["trial"] for t in doc["trials"])
+
+
+def _run_job(job: tuple) -> Path:
+    return run_participant(*job)
+
+
+def participants(n: int) -> list[tuple[str, str]]:
+    """n participants split evenly over the groups (A, B, C, A, B, C, …)."""
+    return [(f"P{i + 1:02d}", GROUPS[i % len(GROUPS)]) for i in range(n)]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--participants", type=int, default=30, help="participants, balanced over groups A/B/C")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--out", type=Path, required=True, help="study directory to write (resumable)")
+    parser.add_argument("--tasks", default="1,2,3", help="comma-separated tasks (default 1,2,3)")
+    parser.add_argument("--trials", type=int, default=3, help="trials per task (default 3)")
+    parser.add_argument("--jobs", type=int, default=max(1, multiprocessing.cpu_count()), help="parallel participants")
+
+
+def run(args: argparse.Namespace) -> int:
+    tasks = [int(t) for t in args.tasks.split(",")]
+    todo = [(p, g) for p, g in participants(args.participants) if not (args.out / "parts" / p / "part.json").exists()]
+    print(
+        f"asa sim study: {args.participants} participants, {len(todo)} to run, tasks {tasks} × {args.trials} trials",
+        flush=True,
+    )
+    t0 = time.perf_counter()
+    jobs = [(p, g, args.seed, tasks, args.trials, args.out) for p, g in todo]
+    done = 0
+    if jobs:
+        ctx = multiprocessing.get_context("spawn")  # never fork a process that may hold sessions and threads
+        with ctx.Pool(min(args.jobs, len(jobs))) as pool:
+            for part in pool.imap_unordered(_run_job, jobs):
+                done += 1
+                bar = "#" * (30 * done // len(jobs))
+                print(f"\r[{bar:<30}] {done}/{len(jobs)} participants ({part.name}) "
+                      f"{time.perf_counter() - t0:6.0f} s", end="", flush=True)  # fmt: skip
+        print()
+    summary = merge(args.out)
+    summary["wall_s"] = round(time.perf_counter() - t0, 1)
+    (args.out / "study.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"asa sim study: ran {done} participants in {summary['wall_s']} s; dataset in {args.out}")
+    print(json.dumps(summary))
+    return 0 if summary["participants"] else 1

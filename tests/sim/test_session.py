@@ -1,0 +1,105 @@
+"""The simulated session: the hardware messages it emits decode with the production decoders; seeded."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from common.images import decode_face_frame, decode_rgbd
+from common.messages import ArmState, BleNotification, FaceFrame, JointCommand, RgbdFrame, SerialBytes, TaskEvent
+from common.time import NS_PER_S, OffsetEstimator
+from services.estimator.face import FaceEncoder
+from services.sensor_hub.polar.protocol import PMD_DATA_UUID, StreamKind
+from services.sensor_hub.polar.streams import PmdStreamDecoder
+from services.sensor_hub.radar.ld6002 import Ld6002Parser
+from sim.session import SessionPlan, SimSession
+
+T0 = 1_700_000_000_000_000_000
+
+
+def _run(plan: SessionPlan, seconds: float, relay: bool = True) -> tuple[SimSession, list]:
+    s = SimSession(plan, T0)
+    out = []
+    t = T0
+    while t < T0 + seconds * NS_PER_S:
+        t += 10_000_000
+        if relay:  # the arm controller's relay, without the bus
+            for pair in ("left", "right"):
+                m = s.world.masters[pair]
+                s.on_joint_command(
+                    "slave", JointCommand(t_ns=t, pair=pair, role="slave", q=list(m.q), gripper_m=m.gripper_m)
+                )
+        out += s.step(t)
+    return s, out
+
+
+def test_the_session_emits_every_device_stream_and_task_events():
+    _s, out = _run(SessionPlan(site="t", tasks=(1,), trials_per_task=1), 20.0)
+    kinds = {type(m).__name__ for _, m in out}
+    assert {"ArmState", "BleNotification", "SerialBytes", "FaceFrame", "RgbdFrame", "TaskEvent"} <= kinds
+    events = [m for _, m in out if isinstance(m, TaskEvent)]
+    assert events[0].kind == "start" and events[0].task == 1 and events[1].kind == "subgoal"
+    assert any(e.kind == "progress" for e in events), "the operator grasps the first block within 20 s"
+    states = [m for k, m in out if isinstance(m, ArmState) and k.endswith("/left/master/joints")]
+    assert len(states) == 2000 and states[-1].role == "master"
+
+
+def test_pmd_frames_decode_with_the_sensor_hubs_decoder_at_the_verity_rates():
+    from services.sensor_hub.devices import SIM_PMD_FACTORS
+
+    _, out = _run(SessionPlan(site="t", tasks=(1,), trials_per_task=1), 6.0)
+    decoder = PmdStreamDecoder(OffsetEstimator())
+    rates = {"ppg": 55.0, "acc": 52.0, "gyro": 52.0, "mag": 50.0}
+    for kind in StreamKind:
+        decoder.configure(kind, factor=SIM_PMD_FACTORS[kind.value], sample_rate_hz=rates[kind.value])
+    counts: dict[str, int] = {}
+    acc = []
+    for _key, m in out:
+        if isinstance(m, BleNotification) and m.device_id == "sim-polar-left" and m.characteristic == PMD_DATA_UUID:
+            batch = decoder.decode(m.data, m.t_ns)
+            counts[batch.kind.value] = counts.get(batch.kind.value, 0) + len(batch.samples)
+            if batch.kind.value == "acc":
+                acc.append(batch.samples)
+    for kind, rate in rates.items():
+        assert abs(counts[kind] / 6.0 - rate) < 0.15 * rate, (kind, counts[kind])
+    assert abs(np.linalg.norm(np.concatenate(acc), axis=1).mean() - 1000.0) < 150.0  # gravity, in mG
+
+
+def test_radar_bytes_parse_and_face_and_rgbd_frames_decode():
+    _, out = _run(SessionPlan(site="t", tasks=(1,), trials_per_task=1), 5.0)
+    parser = Ld6002Parser()
+    readings = [r for _, m in out if isinstance(m, SerialBytes) for r in parser.feed(m.data)]
+    assert {r.kind for r in readings} >= {"breath_rate", "heart_rate"} and parser.checksum_failures == 0
+    face = next(m for _, m in out if isinstance(m, FaceFrame))
+    assert FaceEncoder.default().observe(decode_face_frame(face)) is not None  # the Haar cascade finds it
+    color, depth = decode_rgbd(next(m for _, m in out if isinstance(m, RgbdFrame)))
+    assert color.shape == (480, 640, 3) and depth.dtype == np.uint16 and (depth > 0).all()
+
+
+def test_the_same_seed_gives_identical_bytes_and_another_seed_does_not():
+    def digest(seed: int) -> list[bytes]:
+        _, out = _run(SessionPlan(site="t", seed=seed, tasks=(1,), trials_per_task=1, camera_hz=2.0), 3.0)
+        return [m.data for _, m in out if isinstance(m, BleNotification)]
+
+    assert digest(3) == digest(3)
+    assert digest(3) != digest(4)
+
+
+def test_a_ble_disconnect_fault_silences_that_side_only():
+    plan = SessionPlan(site="t", tasks=(1,), trials_per_task=1, faults=[(2.0, 4.0, "polar-left", "disconnect")])
+    _, out = _run(plan, 5.0, relay=False)
+    left = [m.t_ns for _, m in out if isinstance(m, BleNotification) and m.device_id == "sim-polar-left"]
+    right = [m.t_ns for _, m in out if isinstance(m, BleNotification) and m.device_id == "sim-polar-right"]
+    in_fault = lambda ts: [t for t in ts if T0 + 2.3 * NS_PER_S < t < T0 + 3.9 * NS_PER_S]  # noqa: E731
+    assert in_fault(left) == [] and len(in_fault(right)) > 10
+
+
+def test_a_scripted_state_drives_the_operator_face_and_heart_rate():
+    plan = SessionPlan(site="t", tasks=(1,), trials_per_task=1, scripted_states=[(0.0, 30.0, "stressed")])
+    s, _ = _run(plan, 15.0, relay=False)
+    calm, _ = _run(
+        SessionPlan(site="t", tasks=(1,), trials_per_task=1, scripted_states=[(0.0, 30.0, "focused")]),
+        15.0,
+        relay=False,
+    )
+    assert s.state == "stressed"
+    assert s.drive.hr_bpm > calm.drive.hr_bpm + 3.0  # stress: HR up
