@@ -1,0 +1,54 @@
+"""End to end on the in-process bus: the simulator and every service's real code under virtual time.
+
+Marked e2e (`deploy/test.sh -m e2e`): each runs a minute or more of simulated session.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from common import keys
+from common.bus import InProcNetwork
+from common.messages import AffectEstimate, AssistEvent, JointCommand
+from sim.stack import start_stack
+
+pytestmark = pytest.mark.e2e
+
+ADVERSE_SPELL = ["scripted_states=[{from_s = 8.0, to_s = 40.0, state = 'stressed'}]"]
+BATCH = ["frames='raw'", "camera_hz=4.0", "face_hz=5.0", "tasks=[1]", "trials_per_task=1", "repeat=false"]
+
+
+def _run(group: str, seconds: float, sim_extra: list[str] = ()) -> dict:
+    net = InProcNetwork("e2e")
+    stack = start_stack(net, overrides={"sim": [f"group={group!r}", *BATCH, *sim_extra]})
+    seen: dict = {"episodes": {}, "estimates": [], "assist_commands": 0}
+    probe = net.session()
+    probe.subscribe(keys.assist_episode("e2e", "*"), AssistEvent,
+                    lambda k, m: seen["episodes"].setdefault(m.episode_id, []).append(m.state))  # fmt: skip
+    probe.subscribe(keys.affect("e2e", "*"), AffectEstimate, lambda k, m: seen["estimates"].append(m))
+
+    def on_command(_k: str, m: JointCommand) -> None:
+        seen["assist_commands"] += m.source == "assist"
+
+    probe.subscribe(keys.joint_command("e2e", "*", "*"), JointCommand, on_command)
+    net.run_for(seconds)
+    seen["stack"] = stack
+    return seen
+
+
+def test_group_c_completes_an_assist_episode_in_a_scripted_adverse_session_and_group_a_never_assists():
+    c = _run("C", 60.0, ADVERSE_SPELL)
+    completed = [e for e, states in c["episodes"].items() if "completed" in states]
+    assert completed, f"no completed episode in group C: {c['episodes']}"
+    assert c["assist_commands"] > 0
+    a = _run("A", 60.0, ADVERSE_SPELL)
+    assert a["episodes"] == {} and a["assist_commands"] == 0
+
+
+def test_a_ble_disconnect_masks_that_side_and_estimates_keep_flowing():
+    fault = ["faults=[{from_s = 20.0, to_s = 30.0, device = 'polar-left', fault = 'disconnect'}]"]
+    run = _run("A", 32.0, fault)
+    during = [e for e in run["estimates"] if e.t_ns >= run["estimates"][0].t_ns + 25e9]
+    assert len(during) > 40 and all(e.available for e in during)
+    assert not during[-1].availability.motion_left and during[-1].availability.motion_right
+    assert "motion_left" in during[-1].availability.reasons
