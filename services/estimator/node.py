@@ -127,13 +127,15 @@ class Estimator(Service):
 
     def tick(self, now_ns: int) -> None:
         out = self.core.estimate(now_ns)
-        self.pub_affect.put(out.estimate)
-        self.pub_face.put(out.face)
         site, op = self.ctx.site, self.core.operator
+        # the features first, then the estimate built from them: a recorder or the batch study that keys on
+        # the estimate finds its inputs already there
         if out.physio is not None:
             self.ctx.publish(keys.physio_features(site, op), out.physio)
         for m in out.motion:
             self.ctx.publish(keys.motion_features(site, op, m.side), m)
+        self.pub_face.put(out.face)
+        self.pub_affect.put(out.estimate)
         self.estimates += 1
         self.unavailable += not out.estimate.available
 
