@@ -13,17 +13,18 @@ than any other.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
 from common.labels import AFFECT_STATES, CATEGORY_OF
+from services.study.tables import AnnotationRow, Annotations
 from sim.operator.affect import StateTimeline
 from sim.operator.config import AnnotationConfig
 from sim.operator.traits import OperatorTraits
 
-# The study dataset's annotations.csv columns.
-ANNOTATION_COLUMNS: tuple[str, ...] = ("participant", "group", "task", "trial", "t_s", "state")
+# The rows are the study dataset's own (annotations.csv), so the simulator writes what the tools read.
+ANNOTATION_COLUMNS: tuple[str, ...] = tuple(c.name for c in Annotations.COLUMNS)
 FLAG_REASONS: tuple[str, ...] = ("error", "assist_start", "assist_end", "shift", "checkin")  # by priority
 
 
@@ -33,22 +34,6 @@ class Flag:
 
     t_s: float
     reason: str
-
-
-@dataclass(frozen=True, slots=True)
-class AnnotationRow:
-    """One row of annotations.csv; `state` is one of the seven state names, lower case."""
-
-    participant: str
-    group: str
-    task: int
-    trial: int
-    t_s: float
-    state: str
-
-    def as_record(self) -> tuple[str, str, int, int, float, str]:
-        """The row's values in ANNOTATION_COLUMNS order."""
-        return astuple(self)
 
 
 def flag_moments(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import astuple
 
 import numpy as np
 import pytest
@@ -64,7 +65,7 @@ def test_one_row_per_flag_with_ids_and_valid_lower_case_states():
     assert all(r.state in AFFECT_STATES for r in rows)
     assert {(r.participant, r.group, r.task, r.trial) for r in rows} == {("P07", "A", 2, 3)}
     assert [r.t_s for r in rows] == [round(f.t_s, 3) for f in flags]
-    assert len(rows[0].as_record()) == len(ANNOTATION_COLUMNS) == 6
+    assert len(astuple(rows[0])) == len(ANNOTATION_COLUMNS) == 6
 
 
 def test_a_noiseless_operator_reports_the_latent_state():

@@ -23,8 +23,9 @@ import numpy as np
 
 from common.labels import AFFECT_STATES
 from services.estimator.training.dataset import FusionDataset
+from services.study.tables import Annotations
 
-ANNOTATION_COLUMNS = ("participant", "group", "task", "trial", "t_s", "state")
+ANNOTATION_COLUMNS = tuple(c.name for c in Annotations.COLUMNS)
 WINDOW_ARRAYS = (
     "participant",
     "group",
