@@ -31,6 +31,7 @@ def _run(group: str, seconds: float, sim_extra: list[str] = ()) -> dict:
         seen["assist_commands"] += m.source == "assist"
 
     probe.subscribe(keys.joint_command("e2e", "*", "*"), JointCommand, on_command)
+    seen["t0_ns"] = net.clock.now_ns()
     net.run_for(seconds)
     seen["stack"] = stack
     return seen
@@ -48,7 +49,8 @@ def test_group_c_completes_an_assist_episode_in_a_scripted_adverse_session_and_g
 def test_a_ble_disconnect_masks_that_side_and_estimates_keep_flowing():
     fault = ["faults=[{from_s = 20.0, to_s = 30.0, device = 'polar-left', fault = 'disconnect'}]"]
     run = _run("A", 32.0, fault)
-    during = [e for e in run["estimates"] if e.t_ns >= run["estimates"][0].t_ns + 25e9]
-    assert len(during) > 40 and all(e.available for e in during)
+    t0 = run["t0_ns"]
+    during = [e for e in run["estimates"] if t0 + 25e9 <= e.t_ns <= t0 + 29.5e9]
+    assert len(during) > 40 and all(e.available for e in during)  # estimates keep flowing at 10 Hz
     assert not during[-1].availability.motion_left and during[-1].availability.motion_right
     assert "motion_left" in during[-1].availability.reasons
