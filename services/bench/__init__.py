@@ -47,6 +47,12 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         baseline="estimate published → AssistRequest received over Zenoh, coordinator live in a subprocess",
     ),
     Benchmark(
+        "estimator",
+        "services.estimator.bench:run_benchmark",
+        {"fusion_p99_ms": ("<=", 1.0), "face_fps": (">=", 30.0), "e2e_p99_ms": ("<=", 20.0)},
+        baseline="e2e: batch publish → estimate arrival over Zenoh, estimator live in a subprocess",
+    ),
+    Benchmark(
         "fusion",
         "services.estimator.fusion.bench:run_benchmark",
         {"fusion_p99_ms": ("<=", 1.0)},
