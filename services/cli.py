@@ -86,6 +86,16 @@ COMMANDS: tuple[Command, ...] = (
         "the live dashboard: operator view (camera, assist banner, stop), experimenter view (timelines, health)",
         "services.dashboard.node:Dashboard",
     ),
+    Command(
+        "export-study",
+        "build the study dataset layout (trials, annotations, predictions) from recordings",
+        "services.study.export",
+    ),
+    Command(
+        "eval",
+        "rerun the estimator offline on a recording and score it against the recording's annotations",
+        "services.estimator.eval",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 

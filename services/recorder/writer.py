@@ -36,7 +36,7 @@ class _File:
     writer: Writer
     opened_ns: int
     schemas: dict[str, int] = field(default_factory=dict)
-    channels: dict[str, int] = field(default_factory=dict)
+    channels: dict[tuple[str, int], int] = field(default_factory=dict)
     messages: int = 0
 
 
@@ -84,9 +84,10 @@ class RecordingWriter:
         return sid
 
     def _channel(self, f: _File, topic: str, schema_id: int, metadata: dict[str, str]) -> int:
-        cid = f.channels.get(topic)
+        # one channel per key and message type: a key that (wrongly) carries two types still reads back right
+        cid = f.channels.get((topic, schema_id))
         if cid is None:
-            cid = f.channels[topic] = f.writer.register_channel(topic, JSON, schema_id, metadata)
+            cid = f.channels[(topic, schema_id)] = f.writer.register_channel(topic, JSON, schema_id, metadata)
         return cid
 
     def write(self, key: str, msg: Message, log_time_ns: int, sequence: int = 0) -> None:

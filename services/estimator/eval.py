@@ -1,0 +1,79 @@
+"""`asa eval --recording FILE [--model PATH]`: reruns the estimator offline on a recording's raw samples (the
+same service code, batch, virtual time at the recorded log times) and scores the rerun and the recorded
+estimates against the recording's self-annotations (match within the tolerance, accuracy, weighted F1, …)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from common import keys
+from common.bus import InProcNetwork
+from common.config import load_config
+from common.messages import AffectEstimate
+from common.runtime import start_batch
+from services.recorder.reader import read_recording
+from services.recorder.replay import schedule_batch, select
+from services.study.estimation import estimation_json, evaluate_methods
+from services.study.export import collect
+
+RERUN = "rerun"
+
+
+def rerun_estimates(recordings: list[Path], model: Path | None, operator: str) -> list[AffectEstimate]:
+    """The estimator's output on the recorded raw samples (raw/** and sensor status), in virtual time."""
+    from services.estimator.node import Estimator, EstimatorConfig
+
+    first = next(iter(read_recording(recordings)), None)
+    if first is None:
+        raise ValueError(f"{recordings[0]}: the recording holds no messages")
+    site = first.key.split("/")[1]
+    network = InProcNetwork(site)
+    network.clock.advance_to(first.log_time_ns - 1)
+    overrides = [f"operator={operator!r}", "runtime.health_period_s=60.0"]
+    if model is not None:
+        overrides.append(f"model_path={str(model)!r}")
+    svc = start_batch(Estimator, load_config(None, EstimatorConfig, overrides), network)
+    out: list[AffectEstimate] = []
+    network.session().subscribe(keys.affect(site, "*"), AffectEstimate, lambda k, m: out.append(m), capacity=1 << 16)
+    messages = select(read_recording(recordings), ["raw/**", "sensor/**"], [], None)
+    last = 0
+    for _key, rec in messages:
+        last = max(last, rec.log_time_ns)
+        schedule_batch(network, [(_key, rec)])
+    network.run_until(last + 1_000_000_000)
+    svc.close()
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--recording", type=Path, nargs="+", required=True, help="recording file(s) (.mcap)")
+    parser.add_argument("--model", type=Path, default=None, help="fusion ONNX (default: the estimator's config)")
+    parser.add_argument("--operator", default="p01", help="the operator id the estimates carry")
+    parser.add_argument("--tolerance-s", type=float, default=3.0)
+    parser.add_argument("--out", type=Path, default=None, help="write estimation.json here")
+
+
+def run(args: argparse.Namespace) -> int:
+    missing = [str(p) for p in args.recording if not p.exists()]
+    if missing:
+        print(f"asa eval: no such recording: {', '.join(missing)}", file=sys.stderr)
+        return 2
+    rows = collect(r.message for r in read_recording(list(args.recording)))
+    for estimate in rerun_estimates(list(args.recording), args.model, args.operator):
+        if estimate.available:
+            rows.add_estimate(estimate, RERUN)
+    ds = rows.dataset()
+    if len(ds.annotations.t_s) == 0:
+        print("asa eval: the recording has no self-annotations of a finished trial to score against", file=sys.stderr)
+        return 2
+    doc = estimation_json(evaluate_methods(ds, tolerance_s=args.tolerance_s))
+    for method, m in doc["methods"].items():
+        scores = f"accuracy {m['accuracy']:.3f}, weighted F1 {m['weighted_f1']:.3f}, coverage {m['coverage']:.2f}"
+        print(f"{method:>10}: {scores}")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "estimation.json").write_text(json.dumps(doc, indent=2) + "\n")
+    return 0

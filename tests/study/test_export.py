@@ -1,0 +1,61 @@
+"""`asa export-study`: trials, annotations and predictions from a recording's messages."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from common import keys
+from common.messages import AffectEstimate, ModalityAvailability, SelfAnnotation, TaskEvent
+from services.recorder.writer import RecordingWriter
+from services.study.dataset import load_dataset
+from services.study.export import collect
+
+T0 = 1_800_000_000_000_000_000
+AVAIL = ModalityAvailability(face=True, physio=True, motion_left=True, motion_right=True)
+
+
+def _ev(t: float, kind: str, **kw) -> TaskEvent:
+    return TaskEvent(t_ns=T0 + int(t * 1e9), participant="P01", group="C", task=2, trial=1, kind=kind, **kw)
+
+
+def _est(t: float, k: int) -> AffectEstimate:
+    p = [0.9 if i == k else 0.1 / 6 for i in range(7)]
+    return AffectEstimate(
+        t_ns=T0 + int(t * 1e9), operator="P01", p_states=p, r_categories=[1 / 3] * 3, p_adverse=0.1, state="x",
+        category="x", availability=AVAIL, available=True, model_id="m",
+    )  # fmt: skip
+
+
+def _messages():
+    ev, est = _ev, _est
+    return [
+        est(-1.0, 0),  # before the trial: not a prediction of it
+        ev(0.0, "start"),
+        est(1.0, 1),
+        SelfAnnotation(t_ns=T0, participant="P01", group="C", task=2, trial=1, t_s=1.2, state="focused"),
+        est(2.0, 4),
+        ev(2.5, "progress", progress=0.5),
+        ev(4.0, "end", progress=0.5, success=False),
+        est(5.0, 0),  # after it
+    ]
+
+
+def test_trials_annotations_and_predictions_come_out_of_the_messages():
+    ds = collect(_messages()).dataset()
+    assert [(t.task, t.trial, t.duration_s, t.completion) for t in ds.trials.rows()] == [(2, 1, 4.0, 0.5)]
+    assert [(a.t_s, a.state) for a in ds.annotations.rows()] == [(1.2, "focused")]
+    assert [round(p.t_s, 3) for p in ds.predictions.rows()] == [1.0, 2.0]
+
+
+def test_export_study_writes_the_layout_from_a_recording(tmp_path):
+    writer = RecordingWriter(tmp_path / "rec", "r", {})
+    for i, msg in enumerate(_messages()):
+        writer.write(keys.task_events("s"), msg, log_time_ns=T0 + i)
+    writer.close()
+    out = tmp_path / "study"
+    argv = [sys.executable, "-m", "services.cli", "export-study", str(writer.paths[0]), "--out", str(out)]
+    result = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    ds = load_dataset(out)
+    assert len(ds.predictions.t_s) == 2 and len(ds.annotations.t_s) == 1 and list(ds.participants.group) == ["C"]
