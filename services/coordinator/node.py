@@ -72,6 +72,11 @@ class Coordinator(Service):
                 keys.liveliness(site, service),
                 lambda _key, alive, s=service: self._apply(core.on_liveliness(s, alive, ctx.now_ns())),
             )
+        # the affect policy's evidence: the estimator's outage is reported (it opens no episode by itself)
+        self.estimator_alive = False
+        ctx.watch_liveliness(
+            keys.liveliness(site, "estimator"), lambda _k, alive: setattr(self, "estimator_alive", alive)
+        )
         ctx.every(self.config.episode.tick_s, lambda now_ns: self._apply(core.on_tick(now_ns)))
 
     def _apply(self, effects: list[Effect]) -> None:
@@ -99,7 +104,12 @@ class Coordinator(Service):
         return self.core.on_target_reply(query, replies, self.ctx.now_ns())
 
     def health_extra(self) -> dict[str, float]:
-        return self.core.health()
+        return {**self.core.health(), "estimator_alive": float(self.estimator_alive)}
 
     def health_status(self) -> str:
-        return self.core.status()
+        status = self.core.status()
+        policy = self.core.policy
+        if not self.estimator_alive and policy is not None and policy.name == "affect":
+            outage = "estimator not alive: no affect estimates"
+            return outage if status == "ok" else f"{status}; {outage}"
+        return status

@@ -146,6 +146,8 @@ class CoordinatorRig:
     def __init__(self, config: CoordinatorConfig | None = None, tcp: TcpSource | None = None, group: str = "C"):
         self.net = InProcNetwork(SITE)
         self.probe = self.net.session()
+        # the probe publishes the estimates, so it holds the estimator's token (the coordinator reports its absence)
+        self._estimator_token = self.probe.liveliness_token(keys.liveliness(SITE, "estimator"))
         self.perception = ScriptedPerception(self.net.session())
         self.arm = ScriptedArmController(self.net.session())
         self.group = group

@@ -94,6 +94,48 @@ def test_killing_the_arm_controller_mid_episode_aborts_it_and_the_coordinator_sa
                      and e.episode_id == running[0].episode_id], 15, "the coordinator's abort",
         )  # fmt: skip
         assert "arm_controller" in aborted[0].reason
-        h = wait_until(lambda: seen["health"].get("coordinator"), 5, "coordinator health")
-        assert h.extra.get("arm_controller_alive") == 0.0 or "arm_controller" in h.status
+        after = aborted[0].t_ns
+
+        def reported() -> Health | None:
+            h = seen["health"].get("coordinator")
+            return h if h is not None and h.t_ns > after and h.extra.get("arm_controller_alive") == 0.0 else None
+
+        h = wait_until(reported, 5, "the coordinator's health reporting the arm controller gone")
         assert np.isfinite(h.loop_lag_p99_ms)
+
+
+def test_killing_the_estimator_leaves_the_arms_manual_the_coordinator_reports_it_and_a_restart_resumes(site):
+    procs = _start(site, group="C")
+    with site.bus() as bus:
+        seen = _watch(bus, site.name)
+        wait_until(lambda: len(bus.alive(keys.liveliness(site.name, "*"))) >= 7, 90, "every service's token")
+        wait_until(lambda: seen["estimates"] > 20, 30, "estimates")
+        procs["estimator"].popen.send_signal(signal.SIGKILL)
+        t_kill = time.time_ns()
+
+        def outage() -> Health | None:
+            h = seen["health"].get("coordinator")
+            return h if h is not None and h.t_ns > t_kill and "estimator not alive" in h.status else None
+
+        wait_until(outage, 10, "the coordinator reporting the estimator's outage")
+        arm = wait_until(lambda: (h := seen["health"].get("arm_controller")) and h.t_ns > t_kill and h, 10)
+        assert arm.extra["mode_left"] in (0.0, 1.0) and arm.extra["mode_right"] in (0.0, 1.0)  # manual / aligning
+        before = seen["estimates"]
+        site.spawn("estimator2", [sys.executable, "-m", "services.cli", "estimator", "--config",
+                                  str(REPO / "deploy/config/estimator.toml"), *site.service_args()])  # fmt: skip
+        wait_until(lambda: seen["estimates"] > before + 20, 60, "estimates after the restart")
+
+
+def test_restarting_the_router_does_not_lose_the_services(site):
+    _start(site, group="A")
+    with site.bus() as bus:
+        seen = _watch(bus, site.name)
+        wait_until(lambda: len(bus.alive(keys.liveliness(site.name, "*"))) >= 7, 90, "every service's token")
+        router = site.procs[0]
+        router.popen.send_signal(signal.SIGTERM)
+        router.popen.wait(10)
+        site.procs.remove(router)
+        site.start_router()
+        before = seen["estimates"]
+        wait_until(lambda: seen["estimates"] > before + 30, 60, "estimates flowing again through the new router")
+        wait_until(lambda: len(bus.alive(keys.liveliness(site.name, "*"))) >= 7, 30, "every token back")
