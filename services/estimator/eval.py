@@ -14,7 +14,7 @@ from common.bus import InProcNetwork
 from common.config import load_config
 from common.messages import AffectEstimate
 from common.runtime import start_batch
-from services.recorder.reader import read_recording
+from services.recorder.reader import read_metadata, read_recording
 from services.recorder.replay import schedule_batch, select
 from services.study.estimation import estimation_json, evaluate_methods
 from services.study.export import collect
@@ -31,7 +31,9 @@ def rerun_estimates(recordings: list[Path], model: Path | None, operator: str) -
         raise ValueError(f"{recordings[0]}: the recording holds no messages")
     site = first.key.split("/")[1]
     network = InProcNetwork(site)
-    network.clock.advance_to(first.log_time_ns - 1)
+    # start where the recorded session started, so the estimator's 10 Hz grid falls where it fell then
+    start = int(read_metadata(recordings[0]).get("asa.session", {}).get("start_t_ns", first.log_time_ns - 1))
+    network.clock.advance_to(min(start, first.log_time_ns - 1))
     overrides = [f"operator={operator!r}", "runtime.health_period_s=60.0"]
     if model is not None:
         overrides.append(f"model_path={str(model)!r}")

@@ -73,9 +73,8 @@ class Recorder(Service):
         if not directory.is_absolute():
             directory = REPO_ROOT / directory
         name = cfg.name or time.strftime("recording-%Y%m%d-%H%M%S", time.gmtime())
-        self.writer = RecordingWriter(
-            directory, name, session_metadata(cfg, ctx.site), cfg.max_bytes, cfg.max_duration_s
-        )
+        meta = session_metadata(cfg, ctx.site) | {"start_t_ns": str(ctx.now_ns())}  # event time the session began
+        self.writer = RecordingWriter(directory, name, meta, cfg.max_bytes, cfg.max_duration_s)
         root = keys.root(ctx.site)
         self.exclude = [f"{root}/{e}" for e in cfg.exclude]
         self.undecodable = 0

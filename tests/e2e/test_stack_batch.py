@@ -54,3 +54,21 @@ def test_a_ble_disconnect_masks_that_side_and_estimates_keep_flowing():
     assert len(during) > 40 and all(e.available for e in during)  # estimates keep flowing at 10 Hz
     assert not during[-1].availability.motion_left and during[-1].availability.motion_right
     assert "motion_left" in during[-1].availability.reasons
+
+
+def test_a_recorded_session_replays_through_the_estimator_and_reproduces_its_estimates(tmp_path):
+    from services.estimator.eval import rerun_estimates
+    from services.recorder.reader import read_recording
+
+    net = InProcNetwork("e2e")
+    recorder = [f"directory={str(tmp_path)!r}", "name='s'"]
+    stack = start_stack(net, overrides={"sim": ["group='A'", *BATCH], "recorder": recorder}, with_recorder=True)
+    net.run_for(25.0)
+    stack.close()
+    (path,) = sorted(tmp_path.glob("s-*.mcap"))
+    recorded = {r.message.t_ns: r.message for r in read_recording(path) if isinstance(r.message, AffectEstimate)}
+    rerun = {e.t_ns: e for e in rerun_estimates([path], None, "p01")}
+    common = sorted(set(recorded) & set(rerun))
+    assert len(common) > 0.9 * len(recorded) > 200
+    worst = max(max(abs(a - b) for a, b in zip(recorded[t].p_states, rerun[t].p_states, strict=True)) for t in common)
+    assert worst < 1e-5, f"the rerun differs from the session by up to {worst:.2e}"
