@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import os
 import signal
@@ -93,6 +94,10 @@ def run_live(cls: type[Service], cfg: ServiceConfig) -> int:
         service.start(ctx)
         HealthReporter(ctx, service, lag, cfg.runtime.health_period_s)
         bus.liveliness_token(keys.liveliness(bus.site, name))
+        # the start-up heap (models, tables, imports) never dies: keep it out of every later collection, whose
+        # pauses would otherwise land in the control loops and the estimate latency
+        gc.collect()
+        gc.freeze()
         log.info(
             "%s running on site %r (connect=%s listen=%s)",
             name,

@@ -1,8 +1,9 @@
 """`asa bench estimator`: fusion latency (ONNX Runtime, batch 1, one core), the face pipeline's frame rate, and
 live sample-arrival → estimate-published latency over Zenoh with the estimator running as its own process.
 
-The end-to-end figure: the benchmark publishes PPG and IMU batches at the Verity's rates; each estimate names
-its newest source sample (`source_t_ns`); latency = the estimate's arrival here − that batch's publish time."""
+The end-to-end figure: the benchmark publishes one forearm's PPG at 55 Hz in batches of two samples, so the batch
+that completes a 100 ms period is the one that triggers the estimate; each estimate names its newest source
+sample (`source_t_ns`); latency = the estimate's arrival here − that batch's publish time."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import numpy as np
 from common import keys
 from common.bus import Bus, open_zenoh
 from common.config import BusConfig
-from common.messages import AffectEstimate, ImuBatch, PpgBatch
+from common.messages import AffectEstimate, PpgBatch
 from common.runtime.health import peak_rss_bytes
 
 SITE = "estbench"
@@ -39,7 +40,6 @@ def _wait_alive(bus: Bus, name: str, timeout_s: float = 30.0) -> None:
 
 
 def end_to_end(seconds: float = 10.0) -> dict:
-    from sim.signals.imu import ImuSynth, still
     from sim.signals.ppg import PpgSynth
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
@@ -72,12 +72,11 @@ def end_to_end(seconds: float = 10.0) -> dict:
         bus.subscribe(keys.affect(SITE, "*"), AffectEstimate, on_estimate, capacity=64)
         rng = np.random.default_rng(0)
         t0 = time.time_ns()
-        ppg = {s: PpgSynth(55, rng, t0_ns=t0) for s in ("left", "right")}
-        imu = {s: ImuSynth(rng, t0_ns=t0) for s in ("left", "right")}
+        ppg = {s: PpgSynth(55, rng, t0_ns=t0) for s in ("left",)}
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             now_ns = time.time_ns()
-            for side in ("left", "right"):
+            for side in ppg:
                 t, c = ppg[side].step(now_ns, 70.0)
                 if len(t):
                     msg = PpgBatch(
@@ -91,22 +90,7 @@ def end_to_end(seconds: float = 10.0) -> dict:
                     with lock:
                         published[msg.t_ns] = time.perf_counter()
                     bus.publish(keys.ppg(SITE, side), msg)
-                for kind, (ti, vi) in imu[side].step(now_ns, still()).items():
-                    if len(ti):
-                        msg = ImuBatch(
-                            t_ns=int(ti[-1]),
-                            side=side,
-                            device_id=side,
-                            sensor=kind,
-                            unit="",
-                            rate_hz=52.0,
-                            sample_t_ns=ti.tolist(),
-                            samples=vi.tolist(),
-                        )
-                        with lock:
-                            published[msg.t_ns] = time.perf_counter()
-                        bus.publish(keys.imu(SITE, side, kind), msg)
-            time.sleep(0.04)
+            time.sleep(2 / 55)
     finally:
         bus.close()
         for p in reversed(procs):

@@ -114,7 +114,9 @@ class Estimator(Service):
         self.tick(now_ns)
 
     def _on_timer(self, now_ns: int) -> None:
-        self._maybe_estimate(now_ns)
+        # only when the data is late: a sample arriving in time triggers the estimate itself, with no wait
+        if now_ns >= self._next_due_ns + self.period_ns // 2:
+            self._maybe_estimate(now_ns)
 
     def on_face_frame(self, _key: str, frame: FaceFrame) -> None:
         try:
