@@ -29,6 +29,7 @@ from common.messages import (
     SelfAnnotation,
     TaskEvent,
 )
+from services.estimator.training.study import WINDOW_ARRAYS
 
 # Batch rates: what the study needs, not what the live demo shows (perception only matters for assists,
 # and its targets stay fresh at a few frames per second).
@@ -58,19 +59,8 @@ class ParticipantRun:
     backbone: str = ""
 
 
-_WINDOW_KEYS = (
-    "participant",
-    "group",
-    "task",
-    "trial",
-    "t_s",
-    "face",
-    "face_available",
-    "physio",
-    "physio_mask",
-    "motion",
-    "motion_mask",
-)
+# the per-window arrays of windows.npz (the last three of WINDOW_ARRAYS describe the features)
+_WINDOW_KEYS = WINDOW_ARRAYS[:-3]
 
 
 def _collect(run: ParticipantRun, network: InProcNetwork) -> None:

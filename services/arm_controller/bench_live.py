@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -31,6 +30,7 @@ from common.config import BusConfig
 from common.messages import AssistEvent, AssistRequest, ControlMode, Health, JointCommand
 from common.runtime import LiveContext
 from services.arm_controller.drivers.sim import ServoArm, SimArmPeer
+from services.bench.loopback import free_port, wait_for_port
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / "deploy/config/arm_controller.toml"
@@ -41,22 +41,6 @@ RSS_BUDGET_MB = 250.0  # DESIGN.md §7
 Q_HOME = [0.0, 1.72, -1.04, 0.0, 0.98, 0.0]  # gripper down, TCP at (0.30, 0, 0.05) m
 OBJECTS = ([0.28, 0.05, 0.0], [0.27, -0.04, 0.0])  # alternate targets: every episode moves the arm
 OFFSET = [0.0, 0.0, 0.06]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _wait_for_port(port: int, timeout_s: float = 15.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.05)
-    raise TimeoutError(f"nothing listens on 127.0.0.1:{port} after {timeout_s} s")
 
 
 def _wait(predicate, timeout_s: float, what: str):
@@ -125,7 +109,7 @@ def _relay_figures(targets: list[tuple[int, int]]) -> dict[str, float]:
 def run_benchmark(episodes: int = 20, relay_s: float = 3.0) -> dict:
     """Relay rate and jitter per pair over `relay_s`, then `episodes` assists alternating between the pairs."""
     site = f"armbench{os.getpid()}"
-    port = _free_port()
+    port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     common = ["--set", f"bus.site={site!r}", "--set", "bus.lease_ms=1000"]
     env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -143,7 +127,7 @@ def run_benchmark(episodes: int = 20, relay_s: float = 3.0) -> dict:
 
         router_args = ["router", *common, "--set", f'bus.listen=["{endpoint}"]']
         spawn("router", [sys.executable, "-m", "services.cli", *router_args])
-        _wait_for_port(port)
+        wait_for_port(port)
         bus = open_zenoh(BusConfig(site=site, connect=[endpoint], listen=["tcp/127.0.0.1:0"], lease_ms=1000))
         ctx = LiveContext(bus, "sim_arms")
         arms = {(p, r): ServoArm(q=np.array(Q_HOME), hand=r == "master") for p in PAIRS for r in ("master", "slave")}

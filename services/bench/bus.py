@@ -9,7 +9,6 @@ drift hits both. Throughput: A publishes small typed messages as fast as it can;
 from __future__ import annotations
 
 import argparse
-import socket
 import subprocess
 import sys
 import threading
@@ -23,18 +22,13 @@ from common.codec import encode
 from common.config import BusConfig
 from common.messages import ArmState, TargetReply
 from common.runtime.health import peak_rss_bytes
+from services.bench.loopback import free_port
 
 PING_TYPED, PONG_TYPED = "asa/bench/ping/typed", "asa/bench/pong/typed"
 PING_RAW, PONG_RAW = "asa/bench/ping/raw", "asa/bench/pong/raw"
 FLOOD, COUNT = "asa/bench/flood", "asa/bench/count"
 
 TARGETS = {"ratio_p50": ("<=", 1.2), "typed_msgs_per_s": (">=", 100_000)}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _sample_msg(i: int) -> ArmState:
@@ -114,7 +108,7 @@ def _throughput(bus, seconds: float) -> tuple[float, float]:
 
 
 def run_benchmark(n: int = 2000, flood_s: float = 1.5) -> dict:
-    port = _free_port()
+    port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     bus = open_zenoh(BusConfig(site="bench", connect=[], listen=[endpoint]))
     peer = subprocess.Popen(

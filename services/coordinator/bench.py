@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -43,6 +42,7 @@ from common.messages import (
 )
 from common.runtime import start_batch
 from common.time import wall_ns
+from services.bench.loopback import free_port
 from services.coordinator.config import CoordinatorConfig
 from services.coordinator.node import Coordinator
 
@@ -52,12 +52,6 @@ SITE = "bench"
 OBJECT, PAIR = "red_block", "left"
 TARGETS = {"latency_p99_ms": ("<=", 5.0), "peak_rss_bytes": ("<=", 150e6)}
 BENCH_OVERRIDES = ["affect.hold_s=0.0", "affect.cooldown_s=0.0"]  # every adverse estimate fires
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _estimate(t_ns: int) -> AffectEstimate:
@@ -182,7 +176,7 @@ def _measure(bus, peers: _ScriptedPeers, n: int, warmup: int) -> tuple[list[int]
 
 
 def over_zenoh(n: int = 400, warmup: int = 30) -> dict:
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     bus = open_zenoh(BusConfig(site=SITE, connect=[], listen=[endpoint]))
     peers = _ScriptedPeers(bus)
     e2e, created, lost, started = [], [], 0, False

@@ -7,7 +7,6 @@ sample (`source_t_ns`); latency = the estimate's arrival here − that batch's p
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 import threading
@@ -20,14 +19,9 @@ from common.bus import Bus, open_zenoh
 from common.config import BusConfig
 from common.messages import AffectEstimate, PpgBatch
 from common.runtime.health import peak_rss_bytes
+from services.bench.loopback import free_port
 
 SITE = "estbench"
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _wait_alive(bus: Bus, name: str, timeout_s: float = 30.0) -> None:
@@ -42,7 +36,7 @@ def _wait_alive(bus: Bus, name: str, timeout_s: float = 30.0) -> None:
 def end_to_end(seconds: float = 10.0) -> dict:
     from sim.signals.ppg import PpgSynth
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     common = ["--set", f"bus.site={SITE!r}", "--set", "runtime.log_level='warning'"]
     procs = [
         subprocess.Popen(

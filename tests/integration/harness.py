@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -12,25 +11,12 @@ from pathlib import Path
 
 from common.bus import open_zenoh
 from common.config import BusConfig
+from services.bench.loopback import free_port, wait_for_port
+
+__all__ = ["REPO", "Proc", "Site", "free_port", "wait_for_port", "wait_until"]
 
 REPO = Path(__file__).resolve().parents[2]
 ECHO = Path(__file__).with_name("echo_service.py")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for_port(port: int, timeout_s: float = 15.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.05)
-    raise TimeoutError(f"nothing listens on 127.0.0.1:{port} after {timeout_s} s")
 
 
 @dataclass
