@@ -70,7 +70,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     ),
     Benchmark(
         "perception",
-        "services.perception.bench:run_benchmark",
+        "services.perception.bench:run_perception_benchmark",
         {"fps": (">=", 15.0)},
     ),
 )

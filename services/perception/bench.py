@@ -105,3 +105,46 @@ def run_trigger_benchmark(n: int = 200_000) -> dict:
 if __name__ == "__main__":
     print(run_benchmark())
     print(run_trigger_benchmark())
+
+
+def run_query_benchmark(n: int = 500) -> dict:
+    """The target queryable's round trip over Zenoh: one session answers from a TargetCache, another asks."""
+    from common import keys
+    from common.bus import open_zenoh
+    from common.config import BusConfig
+    from common.messages import TargetQuery, TargetReply
+    from services.bench.loopback import free_port
+    from services.perception.cache import CachedTarget, TargetCache
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    server = open_zenoh(BusConfig(site="qbench", connect=[], listen=[endpoint]))
+    client = open_zenoh(BusConfig(site="qbench", connect=[endpoint]))
+    cache = TargetCache({"red_block"}, ("left", "right"))
+    now = time.time_ns()
+    cache.update(CachedTarget("red_block", now, np.zeros(3), {"left": np.ones(3), "right": np.ones(3)}, 1.0))
+    server.queryable(
+        keys.target_query("qbench", "*", "*"), TargetQuery,
+        lambda _k, q: cache.lookup(q.object_name, q.pair, time.time_ns(), max_age_s=3600.0),
+    )  # fmt: skip
+    time.sleep(0.5)
+    rtt = []
+    try:
+        for i in range(n + 50):
+            q = TargetQuery(t_ns=time.time_ns(), object_name="red_block", pair="left", max_age_s=3600.0)
+            t0 = time.perf_counter()
+            replies = client.query(keys.target_query("qbench", "red_block", "left"), q, TargetReply, timeout_s=1.0)
+            if i >= 50 and replies:
+                rtt.append((time.perf_counter() - t0) * 1e3)
+    finally:
+        client.close()
+        server.close()
+    arr = np.asarray(rtt)
+    return {
+        "query_rtt_p50_ms": round(float(np.percentile(arr, 50)), 3),
+        "query_rtt_p99_ms": round(float(np.percentile(arr, 99)), 3),
+    }
+
+
+def run_perception_benchmark() -> dict:
+    """`asa bench perception`: the frame pipeline and the queryable round trip."""
+    return {**run_benchmark(), **run_query_benchmark()}
