@@ -39,6 +39,12 @@ class BusConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     shared_memory: bool = False
     zenoh_config: str | None = None  # a per-host JSON5 file (deploy/hosts/), applied before the fields here
     tls: TlsConfig | None = None
+    # range-check decoded messages (common.validation); off by default: in-host traffic is trusted
+    validate: bool = False
+    max_skew_s: float | None = None  # with `validate`: refuse t_ns further than this from now; None = no check
+    # Zenoh's own log filter (RUST_LOG syntax, RUST_LOG wins when set), e.g. ACL denials:
+    # "warn,zenoh::net::routing::interceptor::access_control=trace". None = Zenoh logs nothing.
+    zenoh_log: str | None = None
 
     def connect_endpoints(self) -> list[str]:
         if self.connect is not None:

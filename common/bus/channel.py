@@ -1,4 +1,4 @@
-"""Bounded subscription channels: decode on receive, count what is dropped or undecodable."""
+"""Bounded subscription channels: decode on receive, count what is dropped, undecodable or invalid."""
 
 from __future__ import annotations
 
@@ -21,6 +21,8 @@ if TYPE_CHECKING:
 log = logging.getLogger("asa.bus")
 
 FIFO_BLOCK_S = 1.0  # how long a full FIFO holds back the delivering thread before it drops
+
+Validator = Callable[[Message], "str | None"]  # None = deliver, else the reason it is refused
 
 
 class RateLimitedLog:
@@ -59,6 +61,7 @@ class Subscription:
         capacity: int,
         stats: BusStats,
         on_ready: Callable[[], None] | None = None,
+        validator: Validator | None = None,
     ):
         if capacity < 1:
             raise ValueError(f"subscription capacity must be >= 1, got {capacity}")
@@ -68,6 +71,7 @@ class Subscription:
         self.mode = mode
         self.capacity = capacity
         self.on_ready = on_ready
+        self._validator = validator
         self._counts = stats.part()
         self._expected_encoding = encoding_of(schema) if schema is not None else None
         self._decoder = msgspec.msgpack.Decoder(schema) if schema is not None else None
@@ -93,6 +97,8 @@ class Subscription:
             except (msgspec.ValidationError, msgspec.DecodeError):
                 msg = None
             if msg is not None:
+                if self._refused(key, msg):
+                    return
                 try:
                     self.handler(key, msg)
                 except Exception:
@@ -139,11 +145,23 @@ class Subscription:
         if self.schema is None:
             return raw
         try:
-            return raw.key, decode(raw.payload, self.schema, raw.key, raw.encoding)
+            msg = decode(raw.payload, self.schema, raw.key, raw.encoding)
         except DecodeError as exc:
             self._count("decode_errors", raw.key)
             decode_log.warning(raw.key, f"dropped undecodable payload: {exc}")
             return None
+        return None if self._refused(raw.key, msg) else (raw.key, msg)
+
+    def _refused(self, key: str, msg: Message) -> bool:
+        """Runs the bus's input validation (BusConfig.validate): a refused message is counted, never delivered."""
+        if self._validator is None:
+            return False
+        reason = self._validator(msg)
+        if reason is None:
+            return False
+        self._count("invalid", key)
+        decode_log.warning(key, f"{key}: refused invalid {type(msg).__name__}: {reason}")
+        return True
 
     def _pop(self) -> RawMessage | None:
         with self._cond:

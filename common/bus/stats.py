@@ -1,4 +1,4 @@
-"""Per-key counters of a bus session: messages in/out, bytes, drops and decode errors.
+"""Per-key counters of a bus session: messages in/out, bytes, drops, decode errors and invalid messages.
 
 Each subscription and publisher counts into its own dicts (one writer each, so no lock on the hot path);
 `snapshot()` sums them for the health message.
@@ -13,7 +13,7 @@ from collections import Counter
 class KeyCounters:
     """Counters written by one delivery thread."""
 
-    __slots__ = ("decode_errors", "drops", "rx", "rx_bytes", "tx")
+    __slots__ = ("decode_errors", "drops", "invalid", "rx", "rx_bytes", "tx")
 
     def __init__(self) -> None:
         self.rx: dict[str, int] = {}
@@ -21,9 +21,10 @@ class KeyCounters:
         self.tx: dict[str, int] = {}
         self.drops: dict[str, int] = {}
         self.decode_errors: dict[str, int] = {}
+        self.invalid: dict[str, int] = {}  # decoded but refused by common.validation (BusConfig.validate)
 
 
-_KINDS = ("rx", "tx", "rx_bytes", "drops", "decode_errors")
+_KINDS = ("rx", "tx", "rx_bytes", "drops", "decode_errors", "invalid")
 
 
 class BusStats:

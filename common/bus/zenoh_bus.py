@@ -6,17 +6,38 @@ import json
 import logging
 import threading
 from collections.abc import Callable
+from pathlib import Path
 
 import zenoh
 
 from common.bus.base import Bus, Closeable, LivelinessHandler, Mode, Publisher, QueryHandler, RawMessage
 from common.bus.channel import Subscription, decode_log
 from common.codec import DecodeError, decode, encode, encoding_of
-from common.config import BusConfig
+from common.config import BusConfig, ConfigError, TlsConfig
 from common.messages import Message
 from common.time import RealClock
+from common.validation import validate
 
 log = logging.getLogger("asa.bus")
+
+_zenoh_log_started = False  # Zenoh's logger is process-wide and starts once
+
+
+def _start_zenoh_log(level: str) -> None:
+    global _zenoh_log_started
+    if not _zenoh_log_started:
+        _zenoh_log_started = True
+        zenoh.init_log_from_env_or(level)
+
+
+def _check_tls_files(tls: TlsConfig) -> None:
+    """Zenoh reports a missing certificate only as a failed listen/connect; name the file instead."""
+    for what, path in (("root_ca", tls.root_ca), ("cert", tls.cert), ("key", tls.key)):
+        if not Path(path).is_file():
+            raise ConfigError(
+                f"bus.tls.{what}: {path} does not exist (create the lab certificates: deploy/certs.sh "
+                f"{Path(path).parent})"
+            )
 
 
 def zenoh_config(cfg: BusConfig) -> zenoh.Config:
@@ -36,6 +57,7 @@ def zenoh_config(cfg: BusConfig) -> zenoh.Config:
     put("transport/link/tx/lease", cfg.lease_ms)
     put("transport/shared_memory/enabled", cfg.shared_memory)
     if cfg.tls is not None:
+        _check_tls_files(cfg.tls)
         put("transport/link/tls/root_ca_certificate", cfg.tls.root_ca)
         put("transport/link/tls/listen_certificate", cfg.tls.cert)
         put("transport/link/tls/listen_private_key", cfg.tls.key)
@@ -82,6 +104,8 @@ class ZenohBus(Bus):
     def __init__(self, cfg: BusConfig):
         super().__init__(cfg.site, RealClock())
         self.config = cfg
+        if cfg.zenoh_log is not None:
+            _start_zenoh_log(cfg.zenoh_log)
         self.session = zenoh.open(zenoh_config(cfg))
         self._closers: list[Closeable] = []
         self._lock = threading.Lock()
@@ -91,6 +115,15 @@ class ZenohBus(Bus):
         with self._lock:
             self._closers.append(closeable)
         return closeable
+
+    def _validator(self) -> Callable[[Message], str | None] | None:
+        """Input hardening for messages from other hosts (BusConfig.validate); None = off."""
+        if not self.config.validate:
+            return None
+        skew_s = self.config.max_skew_s
+        max_skew_ns = None if skew_s is None else int(skew_s * 1e9)
+        clock = self.clock
+        return lambda msg: validate(msg, clock.now_ns(), max_skew_ns)
 
     def publisher(self, key: str, schema: type[Message]) -> Publisher:
         return _ZenohPublisher(self, key, schema)
@@ -105,7 +138,7 @@ class ZenohBus(Bus):
         self.stats.count_tx(key)
 
     def subscribe(self, key_expr, schema, handler=None, *, mode=Mode.LATEST, capacity=16, on_ready=None):
-        sub = Subscription(key_expr, schema, handler, mode, capacity, self.stats, on_ready)
+        sub = Subscription(key_expr, schema, handler, mode, capacity, self.stats, on_ready, self._validator())
         clock = self.clock
 
         def on_sample(sample: zenoh.Sample) -> None:

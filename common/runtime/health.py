@@ -78,6 +78,8 @@ class HealthReporter:
 
         extra = dict(self._service.health_extra())
         extra["handler_errors"] = float(self._ctx.handler_errors)
+        if stats["invalid"]:  # messages refused by input validation (BusConfig.validate), all keys together
+            extra["invalid_messages"] = float(sum(stats["invalid"].values()))
         msg = Health(
             t_ns=now_ns,
             service=self._ctx.name,

@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# A lab CA and one certificate + key per host role, for Zenoh TLS with mutual authentication.
+# Usage: deploy/certs.sh [OUT_DIR] [--force]      (default OUT_DIR: runs/certs)
+# Keeps every existing file unless --force: re-running never rotates keys under a running lab.
+# Each leaf: CN = the role (the ACL's subject, deploy/lab-local/router.json5), SAN = DNS:<role>, DNS:localhost,
+# IP:127.0.0.1, usable as TLS server and client (a peer both listens and connects).
+set -euo pipefail
+
+ROLES=(router operator-station estimator-box perception-box robot-host coordinator-host recorder)
+DAYS=825  # the longest validity rustls/webpki clients accept without complaint for leaf certificates
+
+out="runs/certs"
+force=0
+for arg in "$@"; do
+  case "$arg" in
+    --force) force=1 ;;
+    -h|--help) sed -n '2,6p' "$0"; exit 0 ;;
+    -*) echo "certs.sh: unknown option $arg" >&2; exit 2 ;;
+    *) out="$arg" ;;
+  esac
+done
+command -v openssl >/dev/null || { echo "certs.sh: openssl not found on PATH" >&2; exit 1; }
+mkdir -p "$out"
+umask 077  # private keys readable by their owner only
+
+new_key() { openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$1" 2>/dev/null; }
+
+ca_key="$out/lab-ca.key"
+ca="$out/lab-ca.pem"
+if [[ $force == 1 || ! -s $ca || ! -s $ca_key ]]; then
+  new_key "$ca_key"
+  openssl req -x509 -new -key "$ca_key" -sha256 -days 3650 -subj "/O=ASA lab/CN=ASA lab CA" \
+    -addext "basicConstraints=critical,CA:TRUE" -addext "keyUsage=critical,keyCertSign,cRLSign" \
+    -out "$ca"
+  force=1  # a new CA invalidates every leaf signed by the old one
+  echo "certs.sh: created lab CA $ca"
+fi
+
+for role in "${ROLES[@]}"; do
+  key="$out/$role.key"
+  crt="$out/$role.pem"
+  if [[ $force == 0 && -s $key && -s $crt ]]; then
+    continue
+  fi
+  new_key "$key"
+  ext="$(mktemp)"
+  cat >"$ext" <<EXT
+basicConstraints=critical,CA:FALSE
+keyUsage=critical,digitalSignature,keyEncipherment
+extendedKeyUsage=serverAuth,clientAuth
+subjectAltName=DNS:$role,DNS:localhost,IP:127.0.0.1
+EXT
+  openssl req -new -key "$key" -subj "/O=ASA lab/CN=$role" -out "$out/$role.csr"
+  openssl x509 -req -in "$out/$role.csr" -CA "$ca" -CAkey "$ca_key" -CAcreateserial -sha256 -days "$DAYS" \
+    -extfile "$ext" -out "$crt" 2>/dev/null
+  rm -f "$out/$role.csr" "$ext"
+  echo "certs.sh: created $crt (CN=$role)"
+done
+chmod 644 "$ca" "$out"/*.pem
+echo "certs.sh: certificates in $out (CA: $ca)"

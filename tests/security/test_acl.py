@@ -1,0 +1,70 @@
+"""Access control at the lab-local router (deploy/lab-local/router.json5), subjects by certificate CN."""
+
+from __future__ import annotations
+
+import pytest
+
+from common import keys
+from tests.integration.harness import wait_until
+from tests.security.lab import TlsRouter, put_until
+
+ENC = "application/octet-stream"
+
+
+def _delivered(router: TlsRouter, publisher_role: str, key: str) -> bool:
+    """Whether `publisher_role`'s put on `key` reaches a subscriber. A marker on an allowed key, put after it
+    on the same session, proves the session's earlier puts had their chance to arrive."""
+    marker = keys.health(router.site, "acl-marker")  # health/** is open to every identity
+    seen: dict[str, list[bytes]] = {key: [], marker: []}
+    with router.client("coordinator-host") as rx, router.client(publisher_role) as tx:
+        for k in seen:
+            rx.subscribe(k, None, lambda raw: seen[raw.key].append(raw.payload))
+
+        def put() -> None:
+            tx.publish_raw(key, ENC, publisher_role.encode())
+            tx.publish_raw(marker, ENC, b"marker")
+
+        assert put_until(put, lambda: bool(seen[marker])), "the marker on an allowed key never arrived"
+    return bool(seen[key])
+
+
+def test_the_sensor_hub_identity_publishes_raw_samples(tls_router: TlsRouter):
+    assert _delivered(tls_router, "operator-station", keys.ppg(tls_router.site, "left"))
+
+
+def test_raw_samples_from_the_estimator_box_are_denied_and_logged(tls_router: TlsRouter):
+    key = keys.ppg(tls_router.site, "left")
+    assert not _delivered(tls_router, "estimator-box", key)
+    wait_until(lambda: "unauthorized to Put" in tls_router.log_text(), 5, "the router's ACL denial log")
+    assert "CertCommonName(estimator-box)" in tls_router.log_text()
+
+
+@pytest.mark.parametrize("role", ["coordinator-host", "robot-host"])
+def test_coordinator_and_arm_controller_publish_assist_requests(tls_router: TlsRouter, role: str):
+    assert _delivered(tls_router, role, keys.assist_request(tls_router.site, "left"))
+
+
+@pytest.mark.parametrize(
+    ("role", "key_of"),
+    [
+        ("estimator-box", lambda s: keys.assist_request(s, "left")),
+        ("operator-station", lambda s: keys.joint_command(s, "left", "slave")),
+        ("perception-box", lambda s: keys.control_mode(s, "left")),
+        ("recorder", lambda s: keys.joint_command(s, "left", "slave")),
+    ],
+)
+def test_other_identities_cannot_command_the_arms(tls_router: TlsRouter, role: str, key_of):
+    assert not _delivered(tls_router, role, key_of(tls_router.site))
+
+
+def test_perception_publishes_only_its_rgbd_frames_under_raw(tls_router: TlsRouter):
+    site = tls_router.site
+    assert _delivered(tls_router, "perception-box", keys.rgbd(site, "overhead"))
+    assert not _delivered(tls_router, "perception-box", keys.radar(site))
+
+
+def test_the_recorder_publishes_nothing_but_its_health(tls_router: TlsRouter):
+    site = tls_router.site
+    assert not _delivered(tls_router, "recorder", keys.ppg(site, "left"))
+    assert not _delivered(tls_router, "recorder", keys.affect(site, "P01"))
+    assert _delivered(tls_router, "recorder", keys.health(site, "recorder"))

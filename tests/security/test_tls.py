@@ -1,0 +1,52 @@
+"""Transport security over real Zenoh on loopback: the lab-local router accepts only lab-CA certificates."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from common import keys
+from common.config import BusConfig, ConfigError, TlsConfig
+from common.messages import TaskEvent
+from tests.integration.harness import wait_until
+from tests.security.lab import TlsRouter, put_until
+
+
+def _event(trial: int) -> TaskEvent:
+    return TaskEvent(t_ns=1, participant="P01", group="C", task=1, trial=trial, kind="start")
+
+
+def test_peers_with_lab_ca_certificates_exchange_messages_through_the_tls_router(tls_router: TlsRouter):
+    key = keys.task_events(tls_router.site)
+    got: list[int] = []
+    with tls_router.client("coordinator-host") as rx, tls_router.client("operator-station") as tx:
+        rx.subscribe(key, TaskEvent, lambda k, m: got.append(m.trial))
+        pub = tx.publisher(key, TaskEvent)
+        assert put_until(lambda: pub.put(_event(7)), lambda: bool(got)), tls_router.log_text()[-2000:]
+    assert set(got) == {7}
+
+
+def test_a_certificate_from_another_ca_is_refused(tls_router: TlsRouter, foreign_certs: Path):
+    with pytest.raises(zenoh.ZError, match="Unable to connect"):
+        tls_router.client("operator-station", certs=foreign_certs)
+    wait_until(lambda: "invalid peer certificate" in tls_router.log_text(), 5, "the router's TLS refusal log")
+
+
+def test_plain_tcp_to_the_tls_router_gets_no_session(tls_router: TlsRouter):
+    conf = zenoh.Config()
+    for path, value in (("mode", "client"), ("connect/endpoints", [f"tcp/127.0.0.1:{tls_router.port}"]),
+                        ("scouting/multicast/enabled", False)):  # fmt: skip
+        conf.insert_json5(path, json.dumps(value))
+    with pytest.raises(zenoh.ZError, match="Unable to connect"):
+        zenoh.open(conf)
+
+
+def test_a_missing_certificate_names_the_file_and_the_fix(tmp_path: Path):
+    from common.bus.zenoh_bus import zenoh_config
+
+    tls = TlsConfig(root_ca=str(tmp_path / "lab-ca.pem"), cert=str(tmp_path / "x.pem"), key=str(tmp_path / "x.key"))
+    with pytest.raises(ConfigError, match=r"bus.tls.root_ca: .*lab-ca.pem does not exist .*deploy/certs.sh"):
+        zenoh_config(BusConfig(tls=tls))
