@@ -15,8 +15,9 @@ from pathlib import Path
 
 from common import keys
 from common.bus import open_zenoh
-from common.config import BusConfig, ConfigError
+from common.config import BusConfig, ConfigError, ServiceConfig, load_config
 from common.labels import GROUPS
+from services.bench.loopback import wait_for_port
 from services.launcher.monitor import StackMonitor, format_summary
 from services.launcher.profile import Profile, load_profile
 from services.launcher.supervisor import REPO_ROOT, Supervisor
@@ -44,6 +45,26 @@ def _endpoint(profile: Profile, port: int | None) -> str:
     if port is None:
         return profile.router_endpoint
     return f"tcp/127.0.0.1:{port}"
+
+
+def _launcher_bus(profile: Profile, endpoint: str) -> BusConfig:
+    """The launcher's own session: a peer on loopback, or what the profile says (a TLS client, say)."""
+    base = [f"bus.site={profile.site!r}", f'bus.connect=["{endpoint}"]', 'bus.listen=["tcp/127.0.0.1:0"]']
+    return load_config(None, ServiceConfig, [*base, *profile.launcher_bus]).bus
+
+
+def _wait_for_router(endpoint: str, timeout_s: float) -> None:
+    _, _, addr = endpoint.partition("/")
+    host, _, port = addr.rpartition(":")
+    if port.isdigit() and host in ("127.0.0.1", "localhost"):
+        wait_for_port(int(port), timeout_s)
+
+
+def _check_files(bus: BusConfig) -> None:
+    if bus.tls is not None:
+        for what, path in (("root CA", bus.tls.root_ca), ("certificate", bus.tls.cert), ("key", bus.tls.key)):
+            if not (REPO_ROOT / path).exists() and not Path(path).exists():
+                raise ConfigError(f"the profile's {what} {path} does not exist: run deploy/certs.sh runs/certs first")
 
 
 def _check_port_free(endpoint: str) -> None:
@@ -118,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         profile = load_profile(args.profile)
         endpoint = _endpoint(profile, args.port)
         _check_port_free(endpoint)
+        _check_files(_launcher_bus(profile, endpoint))
     except ConfigError as exc:
         print(f"asa up: {exc}", file=sys.stderr)
         return 2
@@ -134,7 +156,8 @@ def run(args: argparse.Namespace) -> int:
     bus = None
     summary: dict | None = None
     try:
-        bus = open_zenoh(BusConfig(site=profile.site, connect=[endpoint], listen=["tcp/127.0.0.1:0"]))
+        _wait_for_router(endpoint, profile.start_timeout_s)  # a client session does not retry its first connect
+        bus = open_zenoh(_launcher_bus(profile, endpoint))
         ok = _wait_until_up(bus, sup, profile, stop)
         if ok:
             log.info("up: %s", ", ".join(c.name for c in sup.children))

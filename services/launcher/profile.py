@@ -27,6 +27,8 @@ class Profile(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     start_timeout_s: float = 30.0
     stop_timeout_s: float = 5.0
     services: list[ServiceEntry] = msgspec.field(default_factory=list)
+    # `section.field=value` settings of the launcher's own bus session (TLS profiles: its certificate)
+    launcher_bus: list[str] = msgspec.field(default_factory=list)
 
 
 def profile_path(name_or_path: str) -> Path:
