@@ -79,3 +79,13 @@ def test_every_service_config_in_deploy_loads_into_its_service_config():
         cls = services.get(path.stem)
         if cls is not None and hasattr(cls, "Config"):
             load_config(path, cls.Config)
+
+
+def test_every_lab_config_loads_into_its_service_config():
+    from common.config import load_config
+    from services.cli import COMMANDS, _resolve
+
+    services = {c.name: _resolve(c.target) for c in COMMANDS if ":" in c.target}
+    services["recorder"] = _resolve("services.recorder.node:Recorder")
+    for path in sorted((REPO / "deploy/config/lab").glob("*.toml")):
+        load_config(path, services[path.stem].Config)
