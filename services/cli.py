@@ -96,6 +96,11 @@ COMMANDS: tuple[Command, ...] = (
         "rerun the estimator offline on a recording and score it against the recording's annotations",
         "services.estimator.eval",
     ),
+    Command(
+        "baselines",
+        "the comparison table: fusion vs face-only, physiology-only and prior on held-out participants",
+        "services.estimator.baselines",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 
