@@ -318,3 +318,36 @@ def run(args: argparse.Namespace) -> int:
     print(f"asa sim study: ran {done} participants in {summary['wall_s']} s; dataset in {args.out}")
     print(json.dumps(summary))
     return 0 if summary["participants"] else 1
+
+
+def run_benchmark(participants: int = 2, tasks: str = "1", trials: int = 1) -> dict:
+    """`asa bench study`: a small batch study timed end to end (2 cores), then the analysis on it; the full
+    study's wall time (30 participants × 3 tasks × 3 trials) is extrapolated from the simulated-seconds rate."""
+    import tempfile
+
+    from services.study.dataset import load_dataset
+    from services.study.estimation import evaluate_methods
+    from services.study.proportions import state_proportions
+
+    with tempfile.TemporaryDirectory() as tmp:
+        args = argparse.Namespace(participants=participants, seed=1, out=Path(tmp), tasks=tasks, trials=trials,
+                                  jobs=max(1, multiprocessing.cpu_count()))  # fmt: skip
+        t0 = time.perf_counter()
+        run(args)
+        wall = time.perf_counter() - t0
+        summary = json.loads((Path(tmp) / "study.json").read_text())
+        t1 = time.perf_counter()
+        ds = load_dataset(Path(tmp))
+        state_proportions(ds)
+        evaluate_methods(ds)
+        analysis = time.perf_counter() - t1
+    rate = summary["simulated_s"] / wall  # simulated seconds per wall second, all cores
+    full_simulated_s = 30 * 9 * summary["simulated_s"] / max(1, summary["trials"])
+    return {
+        "wall_s": round(wall, 1),
+        "participants": participants,
+        "simulated_s": summary["simulated_s"],
+        "simulated_s_per_wall_s": round(rate, 2),
+        "full_study_wall_s_estimate": round(full_simulated_s / rate, 0),
+        "analysis_s": round(analysis, 2),
+    }

@@ -64,6 +64,12 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         baseline="one participant's session alone: signals, face 10 Hz, RGB-D 15 Hz, slaves following masters",
     ),
     Benchmark(
+        "study",
+        "sim.study:run_benchmark",
+        {"full_study_wall_s_estimate": ("<=", 900.0)},
+        baseline="2 participants × task 1 measured; 30 × 9 trials extrapolated from the simulated-seconds rate",
+    ),
+    Benchmark(
         "sim-world",
         "sim.bench_world:run_benchmark",
         {"render_ms_p50": ("<=", 3.0), "world_step_us": ("<=", 200.0)},
