@@ -46,6 +46,8 @@ _REGISTRY: dict[str, type[Message]] = {}
 
 def register(cls: type[Message]) -> None:
     name = cls.__name__
+    if name.startswith("_"):  # a shared base of several messages, never sent itself
+        return
     if name in _REGISTRY and _REGISTRY[name] is not cls:
         raise TypeError(f"two wire messages are named {name!r}: {_REGISTRY[name].__module__} and {cls.__module__}")
     _REGISTRY[name] = cls

@@ -7,24 +7,22 @@ import msgspec
 from common.messages.base import Message
 
 
-class PhysioFeatureVector(Message, frozen=True, kw_only=True):
+class _FeatureVector(Message, frozen=True, kw_only=True):
+    """Named feature values with an availability mask (False: not computable now, value 0)."""
+
+    side: str
+    names: list[str]
+    values: list[float]
+    mask: list[bool]
+    normalized: bool = False
+
+
+class PhysioFeatureVector(_FeatureVector, frozen=True, kw_only=True):
     """The 16 causal physiology features with their availability mask."""
 
-    side: str
-    names: list[str]
-    values: list[float]
-    mask: list[bool]
-    normalized: bool = False
 
-
-class MotionFeatureVector(Message, frozen=True, kw_only=True):
+class MotionFeatureVector(_FeatureVector, frozen=True, kw_only=True):
     """Per-forearm IMU features with their availability mask."""
-
-    side: str
-    names: list[str]
-    values: list[float]
-    mask: list[bool]
-    normalized: bool = False
 
 
 class FaceToken(Message, frozen=True, kw_only=True):

@@ -59,7 +59,45 @@ def _servo_errors(servo: JointServo, bound: float) -> list[str]:
     return errors
 
 
-class SlaveArm:
+class _ServoedArm:
+    """What a slave and a master share: joint and gripper servos, and their reading."""
+
+    _joints: JointServo
+    _gripper: GripperServo
+    enabled: bool = True
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._joints.q.copy()
+
+    @property
+    def dq(self) -> np.ndarray:
+        return self._joints.dq.copy()
+
+    @property
+    def gripper_m(self) -> float:
+        return self._gripper.opening
+
+    @property
+    def mode(self) -> str:
+        raise NotImplementedError
+
+    @property
+    def errors(self) -> list[str]:
+        raise NotImplementedError
+
+    def reading(self) -> ArmReading:
+        return ArmReading(
+            tuple(self._joints.q.tolist()),
+            tuple(self._joints.dq.tolist()),
+            self.gripper_m,
+            self.mode,
+            self.enabled,
+            tuple(self.errors),
+        )
+
+
+class SlaveArm(_ServoedArm):
     """A follower arm: joint and gripper targets in, servoed motion out (enabled at start)."""
 
     def __init__(
@@ -104,18 +142,6 @@ class SlaveArm:
             self.version += 1
 
     @property
-    def q(self) -> np.ndarray:
-        return self._joints.q.copy()
-
-    @property
-    def dq(self) -> np.ndarray:
-        return self._joints.dq.copy()
-
-    @property
-    def gripper_m(self) -> float:
-        return self._gripper.opening
-
-    @property
     def mode(self) -> str:
         return "position" if self.enabled else "disabled"
 
@@ -126,18 +152,8 @@ class SlaveArm:
             errors.append(f"disabled: {self.ignored_commands} commands ignored")
         return errors
 
-    def reading(self) -> ArmReading:
-        return ArmReading(
-            tuple(self._joints.q.tolist()),
-            tuple(self._joints.dq.tolist()),
-            self.gripper_m,
-            self.mode,
-            self.enabled,
-            tuple(self.errors),
-        )
 
-
-class MasterArm:
+class MasterArm(_ServoedArm):
     """A leader arm at the operator station, in teaching-input ("teach") or motion-output ("motion") mode."""
 
     def __init__(
@@ -229,27 +245,5 @@ class MasterArm:
         self._hand = None
 
     @property
-    def q(self) -> np.ndarray:
-        return self._joints.q.copy()
-
-    @property
-    def dq(self) -> np.ndarray:
-        return self._joints.dq.copy()
-
-    @property
-    def gripper_m(self) -> float:
-        return self._gripper.opening
-
-    @property
     def errors(self) -> list[str]:
         return _servo_errors(self._joints, self._bound) if self._mode == "motion" else []
-
-    def reading(self) -> ArmReading:
-        return ArmReading(
-            tuple(self._joints.q.tolist()),
-            tuple(self._joints.dq.tolist()),
-            self.gripper_m,
-            self._mode,
-            True,
-            tuple(self.errors),
-        )
