@@ -103,3 +103,58 @@ def test_a_scripted_state_drives_the_operator_face_and_heart_rate():
     )
     assert s.state == "stressed"
     assert s.drive.hr_bpm > calm.drive.hr_bpm + 3.0  # stress: HR up
+
+
+def _decoded(out, side: str) -> dict[str, list]:
+    from services.sensor_hub.devices import SIM_PMD_FACTORS
+
+    decoder = PmdStreamDecoder(OffsetEstimator())
+    rates = {"ppg": 55.0, "acc": 52.0, "gyro": 52.0, "mag": 50.0}
+    for kind in StreamKind:
+        decoder.configure(kind, factor=SIM_PMD_FACTORS[kind.value], sample_rate_hz=rates[kind.value])
+    streams: dict[str, list] = {k: [] for k in rates}
+    for _key, m in out:
+        if isinstance(m, BleNotification) and m.device_id == f"sim-polar-{side}" and m.characteristic == PMD_DATA_UUID:
+            batch = decoder.decode(m.data, m.t_ns)
+            streams[batch.kind.value].append((batch.host_timestamps_ns, batch.samples))
+    return streams
+
+
+def test_ppg_beat_rate_measured_by_neurokit_matches_the_operators_heart_rate():
+    import neurokit2 as nk
+
+    s = SimSession(SessionPlan(site="t", tasks=(1,), trials_per_task=1, camera_hz=1.0, face_hz=1.0), T0)
+    out, hr = [], []
+    t = T0
+    while t < T0 + 40 * NS_PER_S:
+        t += 10_000_000
+        out += s.step(t)
+        if s.drive is not None and t > T0 + 10 * NS_PER_S:
+            hr.append(s.drive.hr_bpm)
+    ppg = _decoded(out, "left")["ppg"]
+    ts = np.concatenate([a for a, _ in ppg])
+    x = np.concatenate([b for _, b in ppg])[:, :3].mean(axis=1)
+    keep = ts > T0 + 10 * NS_PER_S
+    signal = -(x[keep] - x[keep].mean())  # counts are received light: a beat is a dip
+    up = nk.signal_resample(signal, sampling_rate=55, desired_sampling_rate=550)
+    peaks = nk.ppg_findpeaks(nk.ppg_clean(up, sampling_rate=550), sampling_rate=550)["PPG_Peaks"]
+    measured = 60.0 / np.median(np.diff(peaks) / 550)
+    assert abs(measured - np.mean(hr)) < 2.0, (measured, np.mean(hr))
+
+
+def test_forearm_gyro_follows_the_master_arm_and_acc_reads_gravity_at_rest():
+    _s, out = _run(SessionPlan(site="t", tasks=(1,), trials_per_task=1, camera_hz=1.0, face_hz=1.0), 20.0)
+    gyro = _decoded(out, "left")["gyro"]
+    t = np.concatenate([a for a, _ in gyro])
+    g = np.linalg.norm(np.concatenate([b for _, b in gyro]), axis=1)
+    states = [
+        (m.t_ns, np.linalg.norm(m.dq)) for k, m in out if isinstance(m, ArmState) and k.endswith("/left/master/joints")
+    ]
+    st, speed = np.array([a for a, _ in states]), np.array([b for _, b in states])
+    at = np.interp(t, st, speed)  # the master's joint speed at each gyro sample
+    fast, slow = at > np.percentile(at, 75), at < np.percentile(at, 25)
+    # the forearm turns when the master does (at rest the gyro reads tremor, noise and bias: ~2 deg/s)
+    assert np.median(g[fast]) > 1.3 * np.median(g[slow])
+    acc = _decoded(out, "left")["acc"]
+    a = np.linalg.norm(np.concatenate([b for _, b in acc]), axis=1)
+    assert abs(np.median(a) - 1000.0) < 100.0
