@@ -107,7 +107,8 @@ def _watch(sup: Supervisor, monitor: StackMonitor, stop: threading.Event, durati
         for child in sup.exited():
             print(file=sys.stdout)
             log.error("%s exited with %s:\n%s", child.name, child.exits[-1], sup.log_tail(child))
-            ok = False
+            if not sup.restart(child):
+                ok = False
         now = time.monotonic()
         if tty:
             line = monitor.status_line()
@@ -170,6 +171,8 @@ def run(args: argparse.Namespace) -> int:
             bus.close()
         codes = sup.stop_all()
     bad = {name: code for name, code in codes.items() if code not in (0, None)}
+    if summary is not None:
+        summary["restarts"] = {c.name: c.restarts for c in sup.children if c.restarts}
     if summary is not None:
         _write_summary(run_dir, summary)
     log.info("stopped; exit codes %s; logs in %s", codes, run_dir)

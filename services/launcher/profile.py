@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import msgspec
 
@@ -27,6 +28,10 @@ class Profile(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     start_timeout_s: float = 30.0
     stop_timeout_s: float = 5.0
     services: list[ServiceEntry] = msgspec.field(default_factory=list)
+    # Restart=on-failure, as the systemd units do: a child that dies with a non-zero code is started again
+    restart: Literal["no", "on-failure"] = "on-failure"
+    restart_delay_s: float = 1.0
+    max_restarts: int = 5
     # `section.field=value` settings of the launcher's own bus session (TLS profiles: its certificate)
     launcher_bus: list[str] = msgspec.field(default_factory=list)
 

@@ -27,6 +27,8 @@ class Child:
     proc: subprocess.Popen[bytes] | None = None
     log_file: IO[bytes] | None = None
     exits: list[int] = field(default_factory=list)
+    restarts: int = 0
+    reported: bool = False
 
     @property
     def name(self) -> str:
@@ -90,10 +92,26 @@ class Supervisor:
         """Children that ended since the last call (their exit codes are appended to `exits`)."""
         out = []
         for child in self.children:
-            if child.proc is not None and child.proc.poll() is not None and len(child.exits) == 0:
+            if child.proc is not None and child.proc.poll() is not None and not child.reported:
+                child.reported = True
                 child.exits.append(child.proc.returncode)
                 out.append(child)
         return out
+
+    def restart(self, child: Child) -> bool:
+        """Restart=on-failure: starts a child that died with a non-zero code again, within the profile's limit."""
+        code = child.exits[-1] if child.exits else 0
+        if self.profile.restart != "on-failure" or code == 0 or child.restarts >= self.profile.max_restarts:
+            return False
+        if child.log_file is not None:
+            child.log_file.close()
+        time.sleep(self.profile.restart_delay_s)
+        child.restarts += 1
+        child.reported = False
+        self.spawn(child)
+        log.warning("restarted %s (exit code %s; restart %d of %d)", child.name, code, child.restarts,
+                    self.profile.max_restarts)  # fmt: skip
+        return True
 
     def stop_all(self) -> dict[str, int | None]:
         """SIGTERM services in reverse start order (router last), SIGKILL whatever outlives the timeout."""
