@@ -173,7 +173,6 @@ def run(args: argparse.Namespace) -> int:
     bad = {name: code for name, code in codes.items() if code not in (0, None)}
     if summary is not None:
         summary["restarts"] = {c.name: c.restarts for c in sup.children if c.restarts}
-    if summary is not None:
         _write_summary(run_dir, summary)
     log.info("stopped; exit codes %s; logs in %s", codes, run_dir)
     if bad:
