@@ -78,7 +78,9 @@ def test_health_reports_relay_rate_cycle_time_and_episode_counts():
         1.0 / DT, abs=1
     )
     assert extra["episodes_accepted"] == 1.0 and extra["episodes_completed"] == 1.0 and extra["episodes_refused"] == 1.0
-    assert 0.0 < extra["cycle_mean_ms"] <= extra["cycle_p99_ms"] <= extra["cycle_max_ms"]
+    # A plan cycle is a rare, large outlier: it can pull the mean above p99, so only the max bounds both.
+    assert 0.0 < extra["cycle_mean_ms"] <= extra["cycle_max_ms"]
+    assert 0.0 < extra["cycle_p99_ms"] <= extra["cycle_max_ms"]
     assert extra["mode_left"] == 0.0 and extra["coordinator_alive"] == 1.0
 
 
