@@ -10,11 +10,9 @@ affect feels the assistance). Everything is seeded: the same config and seed giv
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from common import keys
 from common.images import encode_face_frame, encode_rgbd
@@ -33,7 +31,7 @@ from sim.operator.fatigue import Fatigue
 from sim.operator.hands import HandsPlanner, Reach
 from sim.operator.physiology import PhysioDrive, PhysioDriver
 from sim.operator.traits import sample_traits
-from sim.signals.imu import ForearmState, ImuSynth
+from sim.signals.imu import ForearmTrack, ImuSynth
 from sim.signals.ppg import PpgSynth
 from sim.signals.radar import RadarSynth
 from sim.tasks.config import load_tasks_config
@@ -73,42 +71,6 @@ class SessionPlan:
             raise ValueError(f"tasks must be a non-empty list of 1, 2, 3, got {self.tasks}")
 
 
-class _ForearmTrack:
-    """Recent master-TCP poses of one arm, as the forearm motion the IMU synthesizer samples."""
-
-    def __init__(self, maxlen: int = 64):
-        self.t: deque[int] = deque(maxlen=maxlen)
-        self.R: deque[np.ndarray] = deque(maxlen=maxlen)
-        self.p: deque[np.ndarray] = deque(maxlen=maxlen)
-
-    def add(self, t_ns: int, T: np.ndarray) -> None:
-        if self.t and t_ns - self.t[-1] < 20_000_000:  # 50 Hz of poses is plenty for forearm motion
-            return
-        self.t.append(t_ns)
-        self.R.append(T[:3, :3].copy())
-        self.p.append(T[:3, 3].copy())
-
-    def __call__(self, t_ns: np.ndarray) -> ForearmState:
-        times = np.asarray(self.t, dtype=np.float64)
-        tq = np.clip(np.asarray(t_ns, dtype=np.float64), times[0], times[-1])
-        if len(times) < 3:
-            n = len(tq)
-            rot = Rotation.from_matrix(np.repeat(self.R[-1][None], n, axis=0))
-            return ForearmState(rot, np.zeros((n, 3)), np.zeros((n, 3)))
-        rots = Rotation.from_matrix(np.stack(self.R))
-        rotation = Slerp(times, rots)(tq)
-        dt = np.diff(times) / 1e9
-        omega_world = (rots[1:] * rots[:-1].inv()).as_rotvec() / dt[:, None]
-        mid = (times[1:] + times[:-1]) / 2
-        omega = np.column_stack([np.interp(tq, mid, omega_world[:, k]) for k in range(3)])
-        omega_sensor = rotation.inv().apply(omega)
-        p = np.stack(self.p)
-        v = np.diff(p, axis=0) / dt[:, None]
-        a = np.diff(v, axis=0) / ((dt[1:] + dt[:-1]) / 2)[:, None]
-        acc = np.column_stack([np.interp(tq, times[1:-1], a[:, k]) for k in range(3)])
-        return ForearmState(rotation, omega_sensor, acc)
-
-
 class SimSession:
     """Steps one participant's session forward; outputs are (key, message) pairs to publish."""
 
@@ -133,7 +95,7 @@ class SimSession:
         self.radar = RadarSynth(rng[8], t0_ns=t0_ns)
         self.polar = {s: PolarLink(f"sim-polar-{s}") for s in SIDES}
         self.radar_link = RadarLink()
-        self.forearm = {s: _ForearmTrack() for s in SIDES}
+        self.forearm = {s: ForearmTrack() for s in SIDES}
         self.schedule = [(task, trial) for task in plan.tasks for trial in range(1, plan.trials_per_task + 1)]
         self.t0_ns = self.t_ns = t0_ns
         self.trial: TaskTrial | None = None
@@ -195,7 +157,8 @@ class SimSession:
             self.world.step(dt)
             self.fatigue.rest(dt)
         for pair in PAIRS:
-            self.forearm[pair].add(t_ns, self.world.kinematics.fk(self.world.masters[pair].q))
+            if self.forearm[pair].due(t_ns):
+                self.forearm[pair].add(t_ns, self.world.kinematics.fk(self.world.masters[pair].q))
         out += self._sensors(t_ns)
         return out
 

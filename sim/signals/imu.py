@@ -1,16 +1,19 @@
 """Simulated forearm IMU of a Polar Verity Sense: ACC (mG, gravity included), GYRO (deg/s), MAG (Gauss).
 
 The forearm's motion comes from outside (the operator simulator, from the master-arm motion) as a callable
-t_ns → `ForearmState`; `ForearmTrajectory` builds one from sampled poses. World frame: x east, y north, z up.
-A rotation maps sensor-frame vectors to the world frame. Physiological tremor (8–12 Hz, scaled by a
-stress/fatigue factor) is a small angular oscillation of the forearm; its tangential acceleration at the sensor
-follows from it. Each sensor adds a fixed bias and white noise and is quantised like the device's output.
+t_ns → `ForearmState`; `ForearmTrajectory` builds one from sampled poses, `ForearmTrack` from a stream of
+poses. World frame: x east, y north, z up. A rotation matrix R maps sensor-frame vectors to the world frame.
+Physiological tremor (8–12 Hz, scaled by a stress/fatigue factor) is a small angular oscillation of the
+forearm; its tangential acceleration at the sensor follows from it. Each sensor adds a fixed bias and white
+noise and is quantised like the device's output.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from itertools import islice
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -33,10 +36,10 @@ IMU_FAULTS = ("dropout",)
 
 @dataclass(frozen=True, slots=True)
 class ForearmState:
-    """Forearm kinematics at n times: orientation, angular velocity (rad/s, sensor frame), linear acceleration
-    of the sensor (m/s², world frame, gravity excluded)."""
+    """Forearm kinematics at n times: orientation (n×3×3, sensor → world), angular velocity (rad/s, sensor
+    frame), linear acceleration of the sensor (m/s², world frame, gravity excluded)."""
 
-    rotation: Rotation
+    rotation: np.ndarray
     angular_velocity: np.ndarray
     linear_acceleration: np.ndarray
 
@@ -46,11 +49,11 @@ ForearmMotion = Callable[[np.ndarray], ForearmState]
 
 def still(rotation: Rotation | None = None) -> ForearmMotion:
     """A forearm at rest in a fixed orientation (identity: sensor axes = world axes)."""
-    rot = Rotation.identity() if rotation is None else rotation
+    R = np.eye(3) if rotation is None else rotation.as_matrix()
 
     def state(t_ns: np.ndarray) -> ForearmState:
         n = len(t_ns)
-        return ForearmState(Rotation.from_quat(np.tile(rot.as_quat(), (n, 1))), np.zeros((n, 3)), np.zeros((n, 3)))
+        return ForearmState(np.broadcast_to(R, (n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
 
     return state
 
@@ -76,7 +79,83 @@ class ForearmTrajectory:
         tc = np.clip(ts, *self._span)
         omega = self._rot(tc, 1) * inside[:, None]
         acc = self._pos(tc, 2) * inside[:, None]
-        return ForearmState(self._rot(tc), omega, acc)
+        return ForearmState(self._rot(tc).as_matrix(), omega, acc)
+
+
+class ForearmTrack:
+    """Forearm motion from a stream of poses (newest last): orientation slerped between them, angular velocity
+    and acceleration from their differences, interpolated; outside the samples the nearest is held.
+
+    Plain 3×3 maths (the rotation between two poses 20 ms apart is far from π), evaluated only over the few
+    poses around the asked times: this runs at every IMU step of a session.
+    """
+
+    def __init__(self, period_ns: int = 20_000_000, maxlen: int = 64) -> None:
+        self._period = period_ns
+        self._t: deque[int] = deque(maxlen=maxlen)
+        self._R: deque[np.ndarray] = deque(maxlen=maxlen)
+        self._p: deque[np.ndarray] = deque(maxlen=maxlen)
+
+    def due(self, t_ns: int) -> bool:
+        """Whether a pose at `t_ns` would be kept (one per period is plenty for forearm motion)."""
+        return not self._t or t_ns - self._t[-1] >= self._period
+
+    def add(self, t_ns: int, T: np.ndarray) -> None:
+        """A 4×4 pose at `t_ns`; ignored unless `due`."""
+        if self.due(t_ns):
+            self._t.append(t_ns)
+            self._R.append(T[:3, :3].copy())
+            self._p.append(T[:3, 3].copy())
+
+    def __call__(self, t_ns: np.ndarray) -> ForearmState:
+        times = np.asarray(self._t, dtype=np.float64)
+        tq = np.clip(np.asarray(t_ns, dtype=np.float64), times[0], times[-1])
+        n = len(tq)
+        if len(times) < 3:
+            return ForearmState(np.broadcast_to(self._R[-1], (n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
+        # two poses before the earliest asked time bound every interpolation below
+        k0 = max(0, int(np.searchsorted(times, tq.min(), "right")) - 3)
+        times = times[k0:]
+        R = np.array(list(islice(self._R, k0, None)))
+        p = np.array(list(islice(self._p, k0, None)))
+        dt = np.diff(times) / 1e9
+        phi = _log_so3(np.swapaxes(R[:-1], 1, 2) @ R[1:])  # body-frame turn over each interval
+        j = np.clip(np.searchsorted(times, tq, "right") - 1, 0, len(times) - 2)
+        s = (tq - times[j]) / (times[j + 1] - times[j])
+        rotation = R[j] @ _exp_so3(s[:, None] * phi[j])
+        omega_world = np.einsum("nij,nj->ni", R[:-1], phi) / dt[:, None]
+        mid = (times[1:] + times[:-1]) / 2
+        omega = np.column_stack([np.interp(tq, mid, omega_world[:, k]) for k in range(3)])
+        v = np.diff(p, axis=0) / dt[:, None]
+        a = np.diff(v, axis=0) / ((dt[1:] + dt[:-1]) / 2)[:, None]
+        acc = np.column_stack([np.interp(tq, times[1:-1], a[:, k]) for k in range(3)])
+        return ForearmState(rotation, _inverse_apply(rotation, omega), acc)
+
+
+def _log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors (n×3) of rotation matrices (n×3×3) turning by less than π."""
+    w = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    sin = np.linalg.norm(w, axis=1)
+    angle = np.arctan2(sin, 0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0))
+    scale = np.divide(angle, sin, out=np.ones_like(sin), where=sin > 1e-12)
+    return w * scale[:, None]
+
+
+def _exp_so3(phi: np.ndarray) -> np.ndarray:
+    """Rotation matrices (n×3×3) of rotation vectors (n×3), by Rodrigues' formula."""
+    angle = np.linalg.norm(phi, axis=1)
+    safe = np.where(angle > 1e-12, angle, 1.0)
+    a = np.where(angle > 1e-12, np.sin(angle) / safe, 1.0)
+    b = np.where(angle > 1e-12, (1.0 - np.cos(angle)) / (safe * safe), 0.5)
+    K = np.zeros((len(phi), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = phi[:, 2], -phi[:, 1], phi[:, 0]
+    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+
+
+def _inverse_apply(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rᵀ·v row by row: world-frame vectors (n×3) in the sensor frame."""
+    return np.einsum("nji,nj->ni", R, v)
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,11 +220,15 @@ class ImuSynth:
             raise ValueError(f"unknown IMU fault {fault!r}; choose one of {IMU_FAULTS} or None")
         if tremor < 0:
             raise ValueError(f"tremor factor must be ≥ 0, got {tremor}")
-        parts = {}
-        for kind, rate in IMU_RATES_HZ.items():
-            t_ns = self._grid(kind, rate, int(t_end_ns))
-            values = self._measure(kind, t_ns, motion, tremor) if len(t_ns) else np.zeros((0, 3))
+        grids = {kind: self._grid(kind, rate, int(t_end_ns)) for kind, rate in IMU_RATES_HZ.items()}
+        every = np.concatenate(list(grids.values()))
+        state = motion(every) if len(every) else ForearmState(np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
+        parts, k = {}, 0
+        for kind, t_ns in grids.items():
+            n = len(t_ns)
+            values = self._measure(kind, t_ns, _rows(state, k, k + n), tremor) if n else np.zeros((0, 3))
             parts[kind] = (t_ns[:0], values[:0]) if fault == "dropout" else (t_ns, values)
+            k += n
         return ImuChunk(**parts)
 
     def _grid(self, kind: str, rate: float, t_end_ns: int) -> np.ndarray:
@@ -154,19 +237,22 @@ class ImuSynth:
         self._k[kind] += len(k)
         return self._t0 + np.rint(k * (NS_PER_S / rate)).astype(np.int64)
 
-    def _measure(self, kind: str, t_ns: np.ndarray, motion: ForearmMotion, tremor: float) -> np.ndarray:
-        state = motion(t_ns)
+    def _measure(self, kind: str, t_ns: np.ndarray, state: ForearmState, tremor: float) -> np.ndarray:
         t_s = (t_ns - self._t0) / NS_PER_S
         if kind == "acc":
             specific_force = state.linear_acceleration + np.array([0.0, 0.0, G0])
             tangential = np.cross(tremor * self._tremor.omega_dot(t_s), LEVER_ARM_M)
-            true = (state.rotation.apply(specific_force, inverse=True) + tangential) * (1000.0 / G0)
+            true = (_inverse_apply(state.rotation, specific_force) + tangential) * (1000.0 / G0)
             quantum = 1.0
         elif kind == "gyro":
             true = np.rad2deg(state.angular_velocity + tremor * self._tremor.omega(t_s))
             quantum = 0.01
         else:
-            true = state.rotation.apply(np.tile(EARTH_FIELD_GAUSS, (len(t_ns), 1)), inverse=True)
+            true = EARTH_FIELD_GAUSS @ state.rotation  # Rᵀ·B, row by row
             quantum = 0.001
         noisy = true + self._bias[kind] + self._rng.normal(0.0, self._noise[kind], true.shape)
         return np.round(noisy / quantum) * quantum
+
+
+def _rows(state: ForearmState, a: int, b: int) -> ForearmState:
+    return ForearmState(state.rotation[a:b], state.angular_velocity[a:b], state.linear_acceleration[a:b])

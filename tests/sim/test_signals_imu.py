@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
-from sim.signals.imu import IMU_RATES_HZ, ForearmTrajectory, ImuSynth, still
+from sim.signals.imu import IMU_RATES_HZ, ForearmTrack, ForearmTrajectory, ImuSynth, still
 
 NS = 1_000_000_000
 
@@ -101,3 +101,23 @@ def test_same_seed_gives_identical_samples():
 def test_too_few_poses_are_refused():
     with pytest.raises(ValueError, match="≥ 4 increasing pose times"):
         ForearmTrajectory(np.arange(3), Rotation.identity(3))
+
+
+def test_a_streamed_pose_track_slerps_like_scipy_and_differentiates_its_poses():
+    t = np.arange(40) * 20_000_000
+    angle = np.deg2rad(60.0) * np.sin(np.arange(40) / 10.0)
+    rots = Rotation.from_rotvec(np.outer(angle, [0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))
+    pos = np.column_stack((0.5 * 3.0 * (t / NS) ** 2, np.zeros(40), np.zeros(40)))  # 3 m/s² along x
+    track = ForearmTrack()
+    for k in range(40):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = rots[k].as_matrix(), pos[k]
+        track.add(int(t[k]), T)
+    tq = np.linspace(t[30], t[38], 17).astype(np.int64)
+    state = track(tq)
+    np.testing.assert_allclose(state.rotation, Slerp(t, rots)(tq).as_matrix(), atol=1e-9)
+    rate = np.gradient(angle, t / NS)
+    expected = np.interp(tq, t, rate)
+    gyro_about_axis = state.angular_velocity @ (np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))
+    np.testing.assert_allclose(gyro_about_axis, expected, atol=0.02)
+    np.testing.assert_allclose(state.linear_acceleration[:, 0], 3.0, atol=1e-6)
