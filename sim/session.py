@@ -30,7 +30,7 @@ from sim.operator.face import FaceDriver
 from sim.operator.fatigue import Fatigue
 from sim.operator.hands import HandsPlanner, Reach
 from sim.operator.physiology import PhysioDrive, PhysioDriver
-from sim.operator.traits import sample_traits
+from sim.operator.traits import sample_traits, with_traits
 from sim.signals.imu import ForearmTrack, ImuSynth
 from sim.signals.ppg import PpgSynth
 from sim.signals.radar import RadarSynth
@@ -55,6 +55,8 @@ class SessionPlan:
     tasks: tuple[int, ...] = (1, 2, 3)
     trials_per_task: int = 3
     rest_s: float = 5.0
+    lead_in_s: float = 1.0  # rest before the first trial (a neutral-state baseline needs a minute of it)
+    traits: dict[str, float] = field(default_factory=dict)  # fixed traits instead of the drawn ones (tests, studies)
     signal_hz: float = 10.0
     camera_hz: float = 15.0
     face_hz: float = 10.0
@@ -84,7 +86,7 @@ class SimSession:
         self.world = World(load_world_config())
         self.tasks_cfg = load_tasks_config()
         self.op_cfg = load_operator_config()
-        self.traits = sample_traits(self.rng, plan.participant, self.op_cfg.population)
+        self.traits = with_traits(sample_traits(self.rng, plan.participant, self.op_cfg.population), plan.traits)
         self.fatigue = Fatigue(self.traits.fatigability, self.op_cfg.fatigue)
         self.hands = HandsPlanner(self.traits, rng[1], self.op_cfg.hands, self.op_cfg.errors, self.world.kinematics)
         self.physio = PhysioDriver(self.traits, self.op_cfg.physiology, rng[2])
@@ -101,7 +103,7 @@ class SimSession:
         self.trial: TaskTrial | None = None
         self.affect: AffectProcess | None = None
         self.trial_t0_ns = 0
-        self.next_start_ns = t0_ns + int(1.0 * NS_PER_S)
+        self.next_start_ns = t0_ns + int(plan.lead_in_s * NS_PER_S)
         self.done = False
         self.trials_run = 0
         self.state = "neutral"

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -52,3 +52,13 @@ def sample_traits(rng: np.random.Generator, participant_id: str, population: Pop
         smile_when_confused=bool(rng.random() < population.smile_when_confused),
         frown_when_focused=bool(rng.random() < population.frown_when_focused),
     )
+
+
+def with_traits(traits: OperatorTraits, overrides: dict[str, float]) -> OperatorTraits:
+    """`traits` with some fixed by name (a study of strong individual differences, a test's operator)."""
+    known = {f.name for f in fields(OperatorTraits)} - {"participant"}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueError(f"unknown operator traits {unknown}; the traits are {sorted(known)}")
+    flags = {"smile_when_confused", "frown_when_focused"}
+    return replace(traits, **{k: bool(v) if k in flags else float(v) for k, v in overrides.items()})
