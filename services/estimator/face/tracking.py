@@ -1,7 +1,7 @@
 """Haar face detection with tracking between detections, and the square face crop the backbones take.
 
 A full-frame detection (on a downscaled copy) runs every `redetect_every` frames or when the track is lost;
-in between, the face is searched only near the last box (a small ROI, itself scaled so the face is ~64 px),
+in between, the face is searched only near the last box (a small ROI, itself scaled so the face is ~40 px),
 which is several times cheaper. The box is smoothed so that the crop does not jitter frame to frame.
 """
 
@@ -22,8 +22,10 @@ class TrackerConfig:
     redetect_every: int = 30
     detect_width: int = 320
     min_face: int = 64
-    roi_scale: float = 1.5
-    roi_face_px: int = 64
+    roi_scale: float = 1.3
+    # a face this small puts most ROI scales below a factor of 2 over the cascade's 24 px window, where OpenCV
+    # slides the window by 2 px instead of 1: a quarter of the windows, at the same box size on average
+    roi_face_px: int = 40
     smoothing: float = 0.6
     scale_factor: float = 1.1
     min_neighbors: int = 5
