@@ -165,6 +165,10 @@ def annotations(site: str) -> str:
     return f"{root(site)}/study/annotations"
 
 
+def operator_baseline(site: str, operator: str) -> str:
+    return f"{root(site)}/study/baseline/{_seg(operator, 'operator')}"
+
+
 def sim_control(site: str) -> str:
     return f"{root(site)}/sim/control"
 
@@ -197,6 +201,7 @@ def key_table(site: str = "<site>") -> list[tuple[str, str, str]]:
         (liveliness(s, "SERVICE"), "liveliness token", "every service"),
         (health(s, "SERVICE"), "Health", "every service"),
         (annotations(s), "SelfAnnotation", "annotation tool, simulator"),
+        (operator_baseline(s, "OPERATOR"), "OperatorBaseline", "session runner"),
         (sim_arm_joints(s, "PAIR", "ROLE"), "ArmState (simulated arm's encoders)", "sim"),
         (sim_arm_target(s, "PAIR", "ROLE"), "JointCommand (to the simulated arm)", "arm_controller (sim backend)"),
         (sim_ble(s, "DEVICE", "DIRECTION"), "BleNotification / BleWrite", "sim / sensor_hub (sim BLE)"),

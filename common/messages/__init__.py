@@ -19,6 +19,7 @@ from common.messages.derived import (
     FaceToken,
     ModalityAvailability,
     MotionFeatureVector,
+    OperatorBaseline,
     PhysioFeatureVector,
 )
 from common.messages.health import Health
@@ -55,6 +56,7 @@ __all__ = [
     "ModalityAvailability",
     "MotionFeatureVector",
     "ObjectTarget",
+    "OperatorBaseline",
     "OperatorStop",
     "PhysioFeatureVector",
     "PpgBatch",

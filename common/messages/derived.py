@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import msgspec
 
-from common.messages.base import Message
+from common.messages.base import Delivery, Message
 
 
 class _FeatureVector(Message, frozen=True, kw_only=True):
@@ -64,3 +66,22 @@ class AffectEstimate(Message, frozen=True, kw_only=True):
     model_id: str
     normalized: bool = False
     source_t_ns: int = 0  # newest raw sample that went into this estimate (for end-to-end latency)
+
+
+class OperatorBaseline(Message, frozen=True, kw_only=True):
+    """One operator's neutral-state calibration: resting means of the estimator's features (a session runner
+    records it and sends it; the estimator normalises against it). `physio`/`motion` map feature name → mean
+    over the baseline's observed windows (both forearms pooled); `face` is the mean face token, empty when no
+    face was seen; `windows` counts the windows per modality."""
+
+    DELIVERY: ClassVar[Delivery] = Delivery.EVENT
+    SCHEMA_VERSION: ClassVar[int] = 1
+
+    operator: str
+    created: str
+    duration_s: float
+    backbone: str
+    physio: dict[str, float]
+    motion: dict[str, float]
+    face: list[float]
+    windows: dict[str, int]

@@ -25,6 +25,7 @@ from common.messages import (
     SensorStatus,
 )
 from services.coordinator.trigger import p_adverse
+from services.estimator.baseline import FeatureNormalizer
 from services.estimator.face import FaceObservation, FaceWindow
 from services.estimator.motion import MotionExtractor, MotionFeatures
 from services.estimator.physio import PhysioExtractor, PhysioFeatures
@@ -90,6 +91,7 @@ class EstimatorCore:
         self.sensors = _SensorState()
         self.newest_sample_ns = 0
         self.last_face_box: list[int] | None = None
+        self.normalizer: FeatureNormalizer | None = None  # the operator's neutral baseline, once calibrated
 
     # inputs
     def _saw(self, t_ns: int) -> None:
@@ -157,6 +159,19 @@ class EstimatorCore:
             return None
         return feats
 
+    def _fusion_inputs(
+        self, face: np.ndarray | None, physio: PhysioFeatures | None, motion: dict[str, MotionFeatures | None]
+    ) -> tuple:
+        """The fusion's four inputs, normalised against the operator's baseline when there is one; the published
+        feature messages stay raw, so a recording can be renormalised against another baseline later."""
+        n = self.normalizer
+        sides = [motion["left"], motion["right"]]
+        return (
+            (n.face(face) if n else face) if face is not None else None,
+            (n.physio(physio.values) if n else physio.values, physio.mask) if physio is not None else None,
+            *((n.motion(m.values) if n else m.values, m.mask) if m is not None else None for m in sides),
+        )
+
     def estimate(self, t_ns: int) -> EstimatorOutputs:
         reasons: dict[str, str] = {}
         physio_side, physio = self._physio_token(t_ns, reasons)
@@ -166,12 +181,7 @@ class EstimatorCore:
         face_ok = token.available and face_down is None
         if not face_ok:
             reasons["face"] = face_down or "no face in the window"
-        result = self.fusion.predict(
-            token.vector if face_ok else None,
-            (physio.values, physio.mask) if physio is not None else None,
-            (motion["left"].values, motion["left"].mask) if motion["left"] is not None else None,
-            (motion["right"].values, motion["right"].mask) if motion["right"] is not None else None,
-        )
+        result = self.fusion.predict(*self._fusion_inputs(token.vector if face_ok else None, physio, motion))
         p = np.asarray(result.p_states, np.float64)
         r = np.asarray(result.r_categories, np.float64)
         availability = ModalityAvailability(
@@ -192,6 +202,7 @@ class EstimatorCore:
             availability=availability,
             available=result.available,
             model_id=self.fusion.model_id,
+            normalized=self.normalizer is not None,
             source_t_ns=self.newest_sample_ns,
         )
         physio_msg = None

@@ -13,8 +13,25 @@ from common import keys
 from common.bus import Mode
 from common.config import ServiceConfig
 from common.images import ImageDecodeError, decode_face_frame
-from common.messages import AffectEstimate, FaceFrame, FaceToken, ImuBatch, Message, PpgBatch, RadarVitals, SensorStatus
+from common.messages import (
+    AffectEstimate,
+    FaceFrame,
+    FaceToken,
+    ImuBatch,
+    Message,
+    OperatorBaseline,
+    PpgBatch,
+    RadarVitals,
+    SensorStatus,
+)
 from common.runtime import Service, ServiceContext
+from services.estimator.baseline import (
+    BaselineError,
+    FeatureNormalizer,
+    NeutralReference,
+    check_baseline,
+    load_baseline,
+)
 from services.estimator.core import EstimatorCore
 from services.estimator.motion import MOTION_FEATURE_NAMES
 from services.estimator.physio import PHYSIO_FEATURE_NAMES
@@ -32,6 +49,10 @@ class EstimatorConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_f
     motion_window_s: float = 2.0
     face_horizon_s: float = 2.0
     reload_check_s: float = 1.0
+    # neutral-state calibration: the population's resting means, and this operator's baseline if one is known
+    # before start (a session runner usually sends it on the bus after recording it)
+    neutral_reference_path: str = "models/estimator/neutral_reference.json"
+    baseline_path: str = ""
 
 
 def _resolve(path: str) -> Path:
@@ -84,6 +105,16 @@ class Estimator(Service):
             keys.sensor_status(site, "*"), SensorStatus, lambda k, m: self.core.on_sensor_status(m), capacity=16
         )
         ctx.subscribe(keys.face_frame(site), FaceFrame, self.on_face_frame, capacity=1)  # newest frame only
+        ctx.subscribe(
+            keys.operator_baseline(site, cfg.operator), OperatorBaseline, lambda k, m: self.on_baseline(m),
+            mode=Mode.FIFO, capacity=4,
+        )  # fmt: skip
+        self.reference = self._load_reference(cfg)
+        if cfg.baseline_path:
+            try:
+                self.on_baseline(load_baseline(_resolve(cfg.baseline_path)))
+            except BaselineError as exc:
+                raise ValueError(f"estimator.baseline_path: {exc}") from None
         self.pub_affect = ctx.publisher(keys.affect(site, cfg.operator), AffectEstimate)
         self.pub_face = ctx.publisher(keys.face_token(site, cfg.operator), FaceToken)
         self.estimates = 0
@@ -117,6 +148,32 @@ class Estimator(Service):
         # only when the data is late: a sample arriving in time triggers the estimate itself, with no wait
         if now_ns >= self._next_due_ns + self.period_ns // 2:
             self._maybe_estimate(now_ns)
+
+    def _load_reference(self, cfg: EstimatorConfig) -> NeutralReference | None:
+        try:
+            return NeutralReference.load(_resolve(cfg.neutral_reference_path))
+        except BaselineError as exc:
+            self.ctx.log.warning("no neutral reference, estimates stay unnormalised: %s", exc)
+            return None
+
+    def on_baseline(self, baseline: OperatorBaseline) -> None:
+        """Normalise from now on against `baseline` (a new one replaces the old; a bad one changes nothing)."""
+        if baseline.operator != self.core.operator:
+            self.ctx.log.warning("baseline for %r ignored: this estimator is %r", baseline.operator, self.core.operator)
+            return
+        try:
+            check_baseline(baseline, f"baseline of {baseline.operator!r}")
+        except BaselineError as exc:
+            self.ctx.log.error("%s", exc)
+            return
+        if self.reference is None:
+            self.ctx.log.error("baseline of %r not applied: the model has no neutral reference", baseline.operator)
+            return
+        self.core.normalizer = FeatureNormalizer(baseline, self.reference)
+        self.ctx.log.info(
+            "normalising against %r's baseline (%s)", baseline.operator,
+            ", ".join(k for k, v in self.core.normalizer.applied.items() if v) or "no modality",
+        )  # fmt: skip
 
     def on_face_frame(self, _key: str, frame: FaceFrame) -> None:
         try:
@@ -169,4 +226,5 @@ class Estimator(Service):
             "unavailable_estimates": float(self.unavailable),
             "face_decode_errors": float(self.face_errors),
             "model_reloads": float(self.reloads),
+            "normalized": float(self.core.normalizer is not None),
         }
