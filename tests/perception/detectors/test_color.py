@@ -138,3 +138,39 @@ def test_masks_can_be_switched_off():
 def test_refuses_non_rgb_frames():
     with pytest.raises(ValueError, match="uint8 RGB"):
         ColorDetector().detect(np.zeros((480, 640), dtype=np.uint8))
+
+
+def _full_frame_components(detector, rgb):
+    """The reference: each class segmented and labelled on the whole frame, kept components as (box, centre, mask)."""
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    out = []
+    for obj in detector.table.objects:
+        _, labels, stats, centroids = cv2.connectedComponentsWithStats(detector.segment(hsv, obj), connectivity=8)
+        areas = stats[1:, cv2.CC_STAT_AREA]
+        keep = [i + 1 for i in np.argsort(-areas, kind="stable") if areas[i] >= obj.min_area_px]
+        for i in keep[: obj.max_instances]:
+            box = tuple(float(v) for v in stats[i, :4])
+            out.append((obj.name, box, (float(centroids[i][0]), float(centroids[i][1])), labels == i))
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_cropped_segmentation_equals_the_full_frame_one_exactly(seed):
+    rng = np.random.default_rng(seed)
+    rgb, _ = render_scene(TABLE, task_scene(TABLE, INTR), noise_sigma=8.0, rng=rng)
+    # coloured blobs of every size, some cut by the frame border, and specks the opening removes
+    for _ in range(30):
+        colour = tuple(int(c) for c in TABLE.objects[int(rng.integers(len(TABLE.objects)))].rgb)
+        centre = (int(rng.integers(-10, 650)), int(rng.integers(-10, 490)))
+        cv2.circle(rgb, centre, int(rng.integers(1, 20)), colour, -1)
+    detector = ColorDetector()
+    got = [(d.class_name, d.box, d.centre, d.mask) for d in detector.detect(rgb)]
+    want = _full_frame_components(detector, rgb)
+    assert [g[:3] for g in got] == [w[:3] for w in want]
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g[3], w[3])
+
+
+def test_a_frame_with_no_object_colour_has_no_detections():
+    grey = np.full((480, 640, 3), TABLE.table_rgb, np.uint8)
+    assert ColorDetector().detect(grey) == []
