@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,13 +24,19 @@ from common.bus import InProcNetwork, Mode
 from common.labels import GROUPS
 from common.messages import (
     AffectEstimate,
+    AssistEvent,
     FaceToken,
     MotionFeatureVector,
+    OperatorBaseline,
     PhysioFeatureVector,
     SelfAnnotation,
     TaskEvent,
 )
+from services.estimator.baseline import save_baseline
 from services.estimator.training.study import WINDOW_ARRAYS
+from services.session.baseline import SETTLE_S, BaselineRecording
+from sim.operator.survey import answer_survey, task_experience
+from sim.operator.traits import OperatorTraits
 
 # Batch rates: what the study needs, not what the live demo shows (perception only matters for assists,
 # and its targets stay fresh at a few frames per second).
@@ -54,6 +61,10 @@ class ParticipantRun:
     _physio: PhysioFeatureVector | None = None
     _motion: dict[str, MotionFeatureVector] = field(default_factory=dict)
     _face: FaceToken | None = None
+    assists: dict[int, int] = field(default_factory=dict)  # task → assist episodes completed
+    surveys: list[dict] = field(default_factory=list)
+    baseline: BaselineRecording | None = None
+    baseline_result: OperatorBaseline | None = None
     physio_names: list[str] = field(default_factory=list)
     motion_names: list[str] = field(default_factory=list)
     backbone: str = ""
@@ -68,6 +79,9 @@ def _collect(run: ParticipantRun, network: InProcNetwork) -> None:
     site = network.site
 
     def on_task(_k: str, ev: TaskEvent) -> None:
+        if ev.kind == "start" and run.baseline is not None:  # the rest before the first trial is over
+            run.baseline_result = run.baseline.result(ev.t_ns)
+            run.baseline = None
         if ev.kind == "start":
             run.current, run.t0_ns, run.last_progress = (ev.task, ev.trial), ev.t_ns, 0.0
         elif run.current is not None:
@@ -109,7 +123,12 @@ def _collect(run: ParticipantRun, network: InProcNetwork) -> None:
         )
         _window(run, task, trial, t_s, e.t_ns)
 
+    def on_assist(_k: str, ev: AssistEvent) -> None:
+        if ev.state == "completed" and run.current is not None:
+            run.assists[run.current[0]] = run.assists.get(run.current[0], 0) + 1
+
     bus.subscribe(keys.task_events(site), TaskEvent, on_task, mode=Mode.FIFO, capacity=1024)
+    bus.subscribe(keys.assist_episode(site, "*"), AssistEvent, on_assist, mode=Mode.FIFO, capacity=256)
     bus.subscribe(keys.annotations(site), SelfAnnotation, on_annotation, mode=Mode.FIFO, capacity=1024)
     bus.subscribe(keys.affect(site, "*"), AffectEstimate, on_estimate, mode=Mode.FIFO, capacity=1024)
     bus.subscribe(
@@ -156,8 +175,18 @@ def _window(run: ParticipantRun, task: int, trial: int, t_s: float, t_ns: int) -
         run.backbone = face.backbone
 
 
-def run_participant(participant: str, group: str, seed: int, tasks: list[int], trials: int, out: Path) -> Path:
-    """Runs one participant's whole schedule in batch and writes its part of the study."""
+def run_participant(
+    participant: str,
+    group: str,
+    seed: int,
+    tasks: list[int],
+    trials: int,
+    out: Path,
+    baseline_s: float = 0.0,
+    traits: dict[str, float] | None = None,
+) -> Path:
+    """Runs one participant's whole schedule in batch and writes its part of the study: with `baseline_s`, a
+    neutral-state baseline at rest first (its features → part/baseline.json); `traits` fix operator traits."""
     import logging
 
     from sim.stack import start_stack
@@ -174,6 +203,12 @@ def run_participant(participant: str, group: str, seed: int, tasks: list[int], t
         f"trials_per_task={trials}",
         *BATCH_SIM,
     ]
+    if baseline_s > 0:
+        sim.append(f"lead_in_s={baseline_s + SETTLE_S}")
+        run.baseline = BaselineRecording(network.session(), network.site, participant)
+        run.baseline.begin(network.clock.now_ns())
+    if traits:
+        sim.append("traits={" + ", ".join(f"{k} = {float(v)}" for k, v in traits.items()) + "}")
     stack = start_stack(
         network, overrides={"sim": sim, "arm_controller": BATCH_ARM, "estimator": [f"operator={participant!r}"]}
     )
@@ -182,6 +217,7 @@ def run_participant(participant: str, group: str, seed: int, tasks: list[int], t
     network.run_for(1.0)  # the last trial's annotations
     coordinator = stack.services["coordinator"].service
     run.episodes = dict(coordinator.health_extra()) if hasattr(coordinator, "health_extra") else {}
+    run.surveys = _surveys(run, stack.sim.session.traits, seed, tasks)
     stack.close()
     part = out / "parts" / participant
     _write_part(run, part, {"simulated_s": simulated, "wall_s": time.perf_counter() - t0})
@@ -196,7 +232,25 @@ def _write_part(run: ParticipantRun, part: Path, timing: dict) -> None:
         "predictions": run.predictions, "episodes": run.episodes, "timing": timing,
         "physio_names": run.physio_names, "motion_names": run.motion_names, "backbone": run.backbone,
     }  # fmt: skip
+    doc["surveys"] = run.surveys
+    if run.baseline_result is not None:
+        save_baseline(run.baseline_result, part / "baseline.json")
     (part / "part.json").write_text(json.dumps(doc))
+
+
+def _surveys(run: ParticipantRun, traits: OperatorTraits, seed: int, tasks: list[int]) -> list[dict]:
+    """The simulated participant's questionnaire after each task (sim.operator.survey)."""
+    idx = int("".join(ch for ch in run.participant if ch.isdigit()) or 0)
+    rng = np.random.default_rng([seed, idx, 7])
+    rows = []
+    for i, task in enumerate(tasks):
+        exp = task_experience(task, run.trials, run.annotations, run.assists.get(task, 0), first_task=i == 0)
+        if exp is None:
+            continue
+        for item, score in answer_survey(traits, exp, rng).items():
+            rows.append({"participant": run.participant, "group": run.group, "task": task, "item": item,
+                         "score": float(score)})  # fmt: skip
+    return rows
 
 
 def _window_arrays(run: ParticipantRun) -> dict[str, np.ndarray]:
@@ -232,7 +286,7 @@ def _window_arrays(run: ParticipantRun) -> dict[str, np.ndarray]:
 def merge(out: Path) -> dict:
     """Merges every participant's part into the study dataset layout in `out`."""
     from services.study.dataset import StudyDataset, write_dataset
-    from services.study.tables import AnnotationRow, ParticipantRow, PredictionRow, TrialRow
+    from services.study.tables import AnnotationRow, ParticipantRow, PredictionRow, SurveyRow, TrialRow
 
     parts = sorted((out / "parts").glob("*/part.json"))
     docs = [json.loads(p.read_text()) for p in parts]
@@ -248,8 +302,13 @@ def merge(out: Path) -> dict:
             for p in d["predictions"]
             if _has_trial(p, d)
         ],
+        surveys=[SurveyRow(**r) for d in docs for r in d.get("surveys", [])],
     )
     write_dataset(out, ds)
+    for part in parts:
+        if (part.parent / "baseline.json").exists():
+            (out / "baselines").mkdir(exist_ok=True)
+            shutil.copyfile(part.parent / "baseline.json", out / "baselines" / f"{part.parent.name}.json")
     arrays = [dict(np.load(p.parent / "windows.npz")) for p in parts]
     merged = {k: np.concatenate([a[k] for a in arrays]) for k in _WINDOW_KEYS}
     first = arrays[0]
@@ -291,6 +350,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", default="1,2,3", help="comma-separated tasks (default 1,2,3)")
     parser.add_argument("--trials", type=int, default=3, help="trials per task (default 3)")
     parser.add_argument("--jobs", type=int, default=max(1, multiprocessing.cpu_count()), help="parallel participants")
+    parser.add_argument(
+        "--baseline-s",
+        type=float,
+        default=0.0,
+        help="a neutral-state baseline at rest before the first trial (s; 0 = none)",
+    )
+    parser.add_argument(
+        "--traits",
+        type=Path,
+        default=None,
+        help="JSON {participant: {trait: value}} fixing operator traits (strong individual differences)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -301,7 +372,9 @@ def run(args: argparse.Namespace) -> int:
         flush=True,
     )
     t0 = time.perf_counter()
-    jobs = [(p, g, args.seed, tasks, args.trials, args.out) for p, g in todo]
+    fixed = json.loads(args.traits.read_text()) if getattr(args, "traits", None) else {}
+    baseline_s = getattr(args, "baseline_s", 0.0)
+    jobs = [(p, g, args.seed, tasks, args.trials, args.out, baseline_s, fixed.get(p)) for p, g in todo]
     done = 0
     if jobs:
         ctx = multiprocessing.get_context("spawn")  # never fork a process that may hold sessions and threads
