@@ -1,8 +1,10 @@
 """All capsules of a frame (arm links, fingers, lying tubes) ray-cast in one flat vectorized pass.
 
-Each capsule's pixels are its projected rectangle on a (possibly downsampled) ray grid; the rectangles are
-concatenated so that the ~55 array operations of a capsule hit run once per frame instead of once per
-capsule. The math is `raycast._capsule`'s with per-pixel capsule parameters.
+Each capsule's pixels are its footprint on a (possibly downsampled) ray grid: per grid row, the columns within
+the bound of its projected radius of its projected axis, a band a little wider than the capsule's image and
+far narrower than its bounding rectangle for a slanted link. The footprints are concatenated so that the ~55
+array operations of a capsule hit run once per frame instead of once per capsule. The math is
+`raycast._capsule`'s with per-pixel capsule parameters.
 """
 
 from __future__ import annotations
@@ -42,28 +44,97 @@ def _parameters(cap: Capsule, c: tuple[float, float, float], light: Light) -> li
     ]  # fmt: skip
 
 
-def cast_capsules(
-    caps: Sequence[Capsule],
-    rects: Sequence[tuple[int, int, int, int]],
-    grid: np.ndarray,
-    grid_width: int,
-    c: tuple[float, float, float],
-    light: Light,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(flat grid index, capsule index, t, shade) for every pixel of every capsule's rectangle.
+class Footprints:
+    """Grid pixels that may see each capsule, capsule by capsule: flat grid index, capsule index, and per
+    capsule its pixel count and bounding rectangle in grid pixels (row0, row1, col0, col1; None: no pixel)."""
 
-    `grid` is (5, n) with the rows D_x, D_y, D_z, D·D, D·light of the flat ray grid; `rects` are in grid
-    pixels (row0, row1, col0, col1). t is nan where a ray misses its capsule.
+    def __init__(
+        self, idx: np.ndarray, which: np.ndarray, sizes: np.ndarray, rects: list[tuple[int, int, int, int] | None]
+    ) -> None:
+        self.idx, self.which, self.sizes, self.rects = idx, which, sizes, rects
+
+
+def footprints(
+    caps: Sequence[Capsule],
+    T_cam_world: np.ndarray,
+    intrinsics: tuple[float, float, float, float],
+    scale: int,
+    grid_shape: tuple[int, int],
+) -> Footprints:
+    """The pixels of the 1/scale ray grid (pixel centres) that can see each capsule.
+
+    A sphere of radius r whose centre projects to m = (x/z, y/z) reaches at most f·r·√(1+|m|²)/(z − r) px from
+    that projection; along the axis |m| peaks and z bottoms out at an end, so that bound at the ends holds the
+    whole capsule within a band around its projected axis. A row's span covers the part of the axis within
+    the band's half-width of the row, widened by it. A capsule reaching near the camera plane gets every pixel.
     """
-    idx = np.concatenate(
-        [(np.arange(r0, r1)[:, np.newaxis] * grid_width + np.arange(c0, c1)).ravel() for r0, r1, c0, c1 in rects]
-    )
-    sizes = [(r1 - r0) * (c1 - c0) for r0, r1, c0, c1 in rects]
-    which = np.repeat(np.arange(len(caps)), sizes)
+    fx, fy, ppx, ppy = intrinsics
+    rows_n, cols_n = grid_shape
+    ends = np.array([(cap.a, cap.b) for cap in caps], dtype=np.float64) @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    radius = np.array([cap.radius for cap in caps])
+    z = ends[..., 2]
+    near = z.min(axis=1) - radius
+    ok = near > 1e-3
+    zs = np.where(ok[:, None], z, 1.0)
+    mx, my = ends[..., 0] / zs, ends[..., 1] / zs
+    half = max(fx, fy) * radius * np.sqrt(1.0 + (mx * mx + my * my).max(axis=1)) / np.where(ok, near, 1.0)
+    # grid coordinates: grid pixel k's centre is full-resolution pixel k·scale + (scale − 1)/2
+    u = (fx * mx + ppx - (scale - 1) / 2) / scale
+    v = (fy * my + ppy - (scale - 1) / 2) / scale
+    half = half / scale + 0.5  # + rounding margin
+    top = np.where(ok, np.ceil(v.min(axis=1) - half), 0).clip(0, rows_n).astype(np.intp)
+    bottom = np.where(ok, np.floor(v.max(axis=1) + half) + 1, rows_n).clip(0, rows_n).astype(np.intp)
+    counts = np.maximum(bottom - top, 0)
+    cap_of_row = np.repeat(np.arange(len(caps)), counts)
+    row = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts - top, counts)
+    va, vb, ua, ub, h = v[cap_of_row, 0], v[cap_of_row, 1], u[cap_of_row, 0], u[cap_of_row, 1], half[cap_of_row]
+    dv = vb - va
+    flat = np.abs(dv) < 1e-9
+    dv = np.where(flat, 1.0, dv)
+    s1, s2 = (row - h - va) / dv, (row + h - va) / dv
+    lo = np.where(flat, 0.0, np.minimum(s1, s2)).clip(0.0, 1.0)
+    hi = np.where(flat, 1.0, np.maximum(s1, s2)).clip(0.0, 1.0)
+    u_lo, u_hi = ua + lo * (ub - ua), ua + hi * (ub - ua)
+    c0 = np.ceil(np.minimum(u_lo, u_hi) - h).clip(0, cols_n)
+    c1 = (np.floor(np.maximum(u_lo, u_hi) + h) + 1).clip(0, cols_n)
+    whole = ~ok[cap_of_row]
+    c0, c1 = np.where(whole, 0, c0).astype(np.intp), np.where(whole, cols_n, c1).astype(np.intp)
+    width = np.maximum(c1 - c0, 0)
+    which = np.repeat(cap_of_row, width)
+    idx = np.arange(width.sum()) + np.repeat(row * cols_n + c0 - (np.cumsum(width) - width), width)
+    sizes = np.bincount(which, minlength=len(caps))
+    return Footprints(idx, which, sizes, _bounding_rects(counts, row, c0, c1, cols_n))
+
+
+def _bounding_rects(
+    counts: np.ndarray, row: np.ndarray, c0: np.ndarray, c1: np.ndarray, cols_n: int
+) -> list[tuple[int, int, int, int] | None]:
+    """Per capsule (its rows are `counts` consecutive entries), the rectangle around its non-empty spans."""
+    rects: list[tuple[int, int, int, int] | None] = [None] * len(counts)
+    some = np.flatnonzero(counts)
+    if not len(some):
+        return rects
+    starts = (np.cumsum(counts) - counts)[some]
+    used = c1 > c0
+    big = np.iinfo(np.intp).max
+    r0 = np.minimum.reduceat(np.where(used, row, big), starts)
+    r1 = np.maximum.reduceat(np.where(used, row + 1, 0), starts)
+    col0 = np.minimum.reduceat(np.where(used, c0, cols_n), starts)
+    col1 = np.maximum.reduceat(np.where(used, c1, 0), starts)
+    for k, a, b, c, d in zip(some.tolist(), r0.tolist(), r1.tolist(), col0.tolist(), col1.tolist(), strict=True):
+        if a < b:
+            rects[k] = (a, b, c, d)
+    return rects
+
+
+def cast_capsules(
+    caps: Sequence[Capsule], pixels: Footprints, grid: np.ndarray, c: tuple[float, float, float], light: Light
+) -> tuple[np.ndarray, np.ndarray]:
+    """(t, shade) for every footprint pixel of the flat ray grid against its capsule; t is nan where the ray
+    misses it. `grid` is (5, n) with the rows D_x, D_y, D_z, D·D, D·light."""
     table = np.array([_parameters(cap, c, light) for cap in caps], dtype=np.float32)
-    p = np.repeat(table.T, sizes, axis=1)  # each capsule's parameters over its pixels
-    rows = grid.reshape(5, -1, grid_width)
-    dx, dy, dz, dd, dl = np.concatenate([rows[:, r0:r1, c0:c1].reshape(5, -1) for r0, r1, c0, c1 in rects], axis=1)
+    p = np.repeat(table.T, pixels.sizes, axis=1)  # each capsule's parameters over its pixels
+    dx, dy, dz, dd, dl = np.take(grid, pixels.idx, axis=1)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         du = dx * p[_UX] + dy * p[_UY] + dz * p[_UZ]
         do = dx * p[_OX] + dy * p[_OY] + dz * p[_OZ]
@@ -79,4 +150,4 @@ def cast_capsules(
         t = np.fmin(np.fmin(t_cyl, t_a), t_b)
         axial = np.minimum(np.maximum(p[_OU] + t * du, 0.0), p[_LEN])
         n_l = (p[_OL] + t * dl - axial * p[_UL]) * p[_INVR]
-    return idx, which, t, light.shade(n_l)
+    return t, light.shade(n_l)

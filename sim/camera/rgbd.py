@@ -2,7 +2,8 @@
 
 The table and the fixed bodies are drawn once into a cached layer (colour, float Z, Z16). Each frame starts
 from it and casts only the moving bodies, each within the pixel rectangle its bounding box projects to,
-against a float Z-buffer; moving capsules (arm links) go in one batched pass at reduced resolution. Depth
+against a float Z-buffer; moving capsules (arm links) go in one batched pass over their footprints at reduced
+resolution. Depth
 is exact up to its 1 mm quantization, so deprojecting a pixel with its depth gives the point its ray hit.
 """
 
@@ -10,15 +11,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
 from common.messages import CameraIntrinsics
-from sim.camera.capsules import cast_capsules
+from sim.camera.capsules import cast_capsules, footprints
 from sim.camera.config import CameraConfig
 from sim.camera.raycast import Light, Rays, cast
 from sim.world import Body, Capsule, TableTop, WorldState, invert_pose
+from sim.world.bodies import RGB
 
 Rect = tuple[int, int, int, int]  # row0, row1, col0, col1 (half-open, full-resolution pixels)
 # the 8 corners of a bounding box (lo, hi): which of lo (0) or hi (1) each coordinate takes
@@ -76,9 +79,11 @@ class RgbdCamera:
         }
         self._table: tuple[TableTop, _Layer] | None = None
         self._fixed: tuple[tuple[TableTop, tuple[Body, ...]], _Layer] | None = None
-        self._z = np.empty((config.height, config.width), np.float32)  # the frame's Z-buffer, reused
+        # the last frame, reused: each frame restores what the last one drew over (`_dirty`) from the fixed layer
+        shape = (config.height, config.width)
+        self._frame = _Layer(np.empty((*shape, 3), np.uint8), np.empty(shape, np.float32), np.empty(shape, np.uint16))
         self._dirty: list[Rect] = []
-        self._last: tuple[WorldState, np.ndarray, np.ndarray] | None = None
+        self._last: WorldState | None = None
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
@@ -97,24 +102,24 @@ class RgbdCamera:
 
     def render(self, state: WorldState) -> tuple[np.ndarray, np.ndarray]:
         """Colour (RGB uint8, H×W×3) and aligned depth (uint16 Z in depth_scale units, 0 = no data)."""
-        last = self._last
-        if last is not None and (last[0].table, last[0].fixed, last[0].moving) == (
+        frame = self._frame
+        if self._last is not None and (self._last.table, self._last.fixed, self._last.moving) == (
             state.table, state.fixed, state.moving
         ):  # fmt: skip
-            return last[1].copy(), last[2].copy()
+            return frame.color.copy(), frame.depth.copy()
         fixed = self._fixed_layer(state)
         for r0, r1, c0, c1 in self._dirty:
-            self._z[r0:r1, c0:c1] = fixed.z[r0:r1, c0:c1]
-        frame = _Layer(fixed.color.copy(), self._z, fixed.depth.copy())
+            for mine, clean in ((frame.z, fixed.z), (frame.color, fixed.color), (frame.depth, fixed.depth)):
+                mine[r0:r1, c0:c1] = clean[r0:r1, c0:c1]
         caps = [b for b in state.moving if isinstance(b, Capsule)]
         touched = self._draw_capsules(caps, frame, self.config.shading.capsule_downsample)
         for body in state.moving:
             if not isinstance(body, Capsule) and (rect := self._draw(body, frame)) is not None:
                 touched.append(rect)
         for r0, r1, c0, c1 in touched:
-            frame.depth[r0:r1, c0:c1] = self._to_z16(self._z[r0:r1, c0:c1])
+            frame.depth[r0:r1, c0:c1] = self._to_z16(frame.z[r0:r1, c0:c1])
         self._dirty = touched
-        self._last = (state, frame.color, frame.depth)
+        self._last = state
         return frame.color.copy(), frame.depth.copy()
 
     def _fixed_layer(self, state: WorldState) -> _Layer:
@@ -129,7 +134,7 @@ class RgbdCamera:
         self._draw_capsules([b for b in state.fixed if isinstance(b, Capsule)], layer, 1)
         layer.depth = self._to_z16(layer.z)
         self._fixed = (key, layer)
-        self._z[:] = layer.z
+        self._frame.color[:], self._frame.z[:], self._frame.depth[:] = layer.color, layer.z, layer.depth
         self._dirty = []
         return layer
 
@@ -153,28 +158,24 @@ class RgbdCamera:
         return rect
 
     def _draw_capsules(self, caps: Sequence[Capsule], layer: _Layer, scale: int) -> list[Rect]:
-        """Casts capsules on the 1/scale ray grid, resolves their overlaps and shades them there, then
-        draws them into `layer` in scale×scale blocks."""
+        """Casts capsules on the 1/scale ray grid over their footprints, resolves their overlaps and shades
+        them there, then draws them into `layer` in scale×scale blocks."""
         if not caps:
             return []
-        rects = self._rects(caps, scale)
-        placed = [(cap, rect) for cap, rect in zip(caps, rects, strict=True) if rect is not None]
-        if not placed:
-            return []
-        rects = [rect for _, rect in placed]
+        c = self.config
         grid, width = self._grids[scale]
-        lo = [tuple(v // scale for v in rect) for rect in rects]
-        idx, which, t, shade = cast_capsules([c for c, _ in placed], lo, grid, width, self._centre, self._light)
+        fp = footprints(caps, self._T_cam_world, (c.fx, c.fy, c.ppx, c.ppy), scale, (c.height // scale, width))
+        t, shade = cast_capsules(caps, fp, grid, self._centre, self._light)
+        hit = t < np.inf  # nan (a miss) compares False
+        idx, which, t, shade = fp.idx[hit], fp.which[hit], t[hit], shade[hit]
         z, color = self._scratch[scale]
         np.fmin.at(z, idx, t)
         won = t == z[idx]
-        # shaded colour of each capsule by shade level (1/255 steps), looked up rather than computed per pixel
-        palette = np.array([c.rgb for c, _ in placed], np.float32)
-        levels = np.arange(256, dtype=np.float32)[np.newaxis, :, np.newaxis] / 255.0
-        lut = np.rint(levels * palette[:, np.newaxis]).astype(np.uint8).reshape(-1, 3)
+        lut = _shade_table(tuple(cap.rgb for cap in caps))
         color[idx[won]] = lut[which[won] * 256 + np.rint(shade[won] * 255.0).astype(np.intp)]
         z2, color2 = z.reshape(-1, width), color.reshape(-1, width, 3)
         brighten, darken = self._noise_u8[scale]
+        rects = [(r0 * scale, r1 * scale, c0 * scale, c1 * scale) for r0, r1, c0, c1 in filter(None, fp.rects)]
         clusters = _merge(rects)
         for r0, r1, c0, c1 in clusters:
             block = np.s_[r0 // scale : r1 // scale, c0 // scale : c1 // scale]
@@ -246,6 +247,14 @@ class RgbdCamera:
         L = self._light.direction
         rows = [*d, d[0] * d[0] + d[1] * d[1] + d[2] * d[2], d[0] * L[0] + d[1] * L[1] + d[2] * L[2]]
         return np.stack([r.ravel() for r in rows]).astype(np.float32), c.width // scale
+
+
+@lru_cache(maxsize=64)
+def _shade_table(rgbs: tuple[RGB, ...]) -> np.ndarray:
+    """Each colour at every shade level (1/255 steps), flat: row k·256 + level, looked up rather than computed
+    per pixel."""
+    levels = np.arange(256, dtype=np.float32)[np.newaxis, :, np.newaxis] / 255.0
+    return np.rint(levels * np.array(rgbs, np.float32)[:, np.newaxis]).astype(np.uint8).reshape(-1, 3)
 
 
 def _upsample(a: np.ndarray, scale: int) -> np.ndarray:

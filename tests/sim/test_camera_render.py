@@ -7,7 +7,7 @@ import pytest
 from services.perception.detectors.color import ColorDetector
 from services.perception.geometry import Intrinsics, deproject, project
 from sim.camera import RgbdCamera, load_camera_config
-from sim.camera.capsules import cast_capsules
+from sim.camera.capsules import Footprints, cast_capsules, footprints
 from sim.camera.raycast import cast
 from sim.tasks import TaskTrial, load_tasks_config
 from sim.world import Box, Capsule, Cup, Cylinder, Rack, World, load_world_config
@@ -219,11 +219,17 @@ def test_cast_depth_matches_a_marched_reference(camera, shape):
     assert checked > 10
 
 
+def rect_pixels(rect, width) -> Footprints:
+    r0, r1, c0, c1 = rect
+    idx = (np.arange(r0, r1)[:, np.newaxis] * width + np.arange(c0, c1)).ravel()
+    return Footprints(idx, np.zeros(idx.size, np.intp), np.array([idx.size]), [rect])
+
+
 def test_capsule_pass_matches_a_marched_reference(camera):
     cap = Capsule((0.10, 0.20, 0.30), (0.30, 0.05, 0.15), 0.03, (62, 63, 67))
-    rect = camera._rect(cap, 1)
     grid, width = camera._grids[1]
-    idx, _, t, _ = cast_capsules([cap], [rect], grid, width, camera._centre, camera._light)
+    pixels = rect_pixels(camera._rect(cap, 1), width)
+    t, _ = cast_capsules([cap], pixels, grid, camera._centre, camera._light)
     a, b = np.array(cap.a), np.array(cap.b)
 
     def inside(p):
@@ -232,13 +238,36 @@ def test_capsule_pass_matches_a_marched_reference(camera):
 
     rng = np.random.default_rng(1)
     checked = 0
-    for k in rng.integers(0, idx.size, 80):
-        d = grid[:3, idx[k]].astype(float)
+    for k in rng.integers(0, pixels.idx.size, 80):
+        d = grid[:3, pixels.idx[k]].astype(float)
         ref = first_hit(inside, np.array(camera._centre), d)
         if np.isfinite(ref) or np.isfinite(t[k]):
             assert t[k] == pytest.approx(ref, abs=5e-4)
             checked += 1
     assert checked > 10
+
+
+@pytest.mark.parametrize("scale", [1, 2])
+def test_capsule_footprints_hold_every_pixel_that_sees_the_capsule_and_few_others(camera, scale):
+    caps = [
+        Capsule((0.10, 0.20, 0.30), (0.30, 0.05, 0.15), 0.03, (62, 63, 67)),  # slanted link
+        Capsule((0.45, -0.30, 0.05), (0.45, -0.30, 0.25), 0.025, (62, 63, 67)),  # upright, seen end-on
+        Capsule((0.02, 0.35, 0.40), (0.40, 0.34, 0.40), 0.032, (62, 63, 67)),  # level, near the image's edge
+        Capsule((0.20, -0.10, 0.10), (0.20, -0.10, 0.10), 0.007, (112, 114, 118)),  # a sphere
+    ]
+    grid, width = camera._grids[scale]
+    c = camera.config
+    fp = footprints(caps, camera._T_cam_world, (c.fx, c.fy, c.ppx, c.ppy), scale, (c.height // scale, width))
+    for k, cap in enumerate(caps):
+        everywhere = rect_pixels((0, c.height // scale, 0, width), width)
+        t, _ = cast_capsules([cap], everywhere, grid, camera._centre, camera._light)
+        seen = set(everywhere.idx[t < np.inf].tolist())
+        mine = fp.idx[fp.which == k]
+        assert seen and seen <= set(mine.tolist()), f"capsule {k}: {len(seen - set(mine.tolist()))} pixels left out"
+        assert len(mine) < 3 * len(seen) + 400, f"capsule {k}: {len(mine)} footprint pixels for {len(seen)} hits"
+        r0, r1, c0, c1 = fp.rects[k]
+        rows, cols = np.divmod(mine, width)
+        assert (r0, r1, c0, c1) == (rows.min(), rows.max() + 1, cols.min(), cols.max() + 1)
 
 
 def test_held_object_is_drawn_at_the_gripper(world, camera):
