@@ -92,6 +92,11 @@ COMMANDS: tuple[Command, ...] = (
         "services.study.export",
     ),
     Command(
+        "annotate",
+        "the participant's self-annotation of a recording's flagged moments (local web page)",
+        "services.study.annotate.cli",
+    ),
+    Command(
         "eval",
         "rerun the estimator offline on a recording and score it against the recording's annotations",
         "services.estimator.eval",
