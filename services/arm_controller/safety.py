@@ -66,15 +66,18 @@ class CommandLimiter:
         """The command actually sent for target (q, gripper): clipped, step-clamped, and remembered."""
         if self.last_q is None:
             raise RuntimeError("CommandLimiter.limit() before reseed(): no pose to clamp the first step against")
+        # ndarray methods and plain comparisons, not np.clip / np.any / np.allclose: the same operations without
+        # their dispatch, which cost more than the arithmetic on six joints at the control rate
         raw = np.asarray(q, dtype=float)
-        target = np.clip(raw, self.lower, self.upper)
-        if np.any(target != raw):
+        target = raw.clip(self.lower, self.upper)
+        if (target != raw).any():
             self.clipped += 1
-        step = np.clip(target - self.last_q, -self.max_step_rad, self.max_step_rad)
-        out = np.clip(self.last_q + step, self.lower, self.upper)
-        if not np.allclose(out, target, rtol=0.0, atol=1e-12):
+        step = (target - self.last_q).clip(-self.max_step_rad, self.max_step_rad)
+        out = (self.last_q + step).clip(self.lower, self.upper)
+        # np.isclose(out, target, rtol=0, atol=1e-12) elementwise: within atol, or equal (±inf); never for NaN
+        if not ((np.abs(out - target) <= 1e-12) | (out == target)).all():
             self.clamped += 1
-        if not np.all(np.isfinite(out)):
+        if not np.isfinite(out).all():
             raise ValueError(f"non-finite joint command {out}: refused")
         g = None
         if gripper_m is not None:

@@ -41,10 +41,11 @@ class JointLimits(msgspec.Struct, frozen=True, kw_only=True):
         arr = np.asarray(q, dtype=np.float64)
         if arr.shape != (self.joint_count,):
             raise CommandRejectedError(f"joint command has shape {arr.shape}, need ({self.joint_count},)")
-        for j, value in enumerate(arr, start=1):
+        values = arr.tolist()  # Python floats: checking them is several times cheaper than numpy scalars
+        for j, value in enumerate(values, start=1):
             if not math.isfinite(value):
                 raise NonFiniteCommandError(f"joint command j{j} is {value}; non-finite commands are refused")
-        for j, (value, lo, hi) in enumerate(zip(arr, self.lower_rad, self.upper_rad, strict=True), start=1):
+        for j, (value, lo, hi) in enumerate(zip(values, self.lower_rad, self.upper_rad, strict=True), start=1):
             if not lo <= value <= hi:
                 raise JointLimitError(f"joint command j{j} = {value:.4f} rad is outside [{lo:.4f}, {hi:.4f}] rad")
         return arr.copy()
