@@ -63,6 +63,12 @@ class ArmController(Service):
                 for role in ArmRole:
                     self.drivers[(pair, role.value)] = self._open_driver(pair, pc.driver_config(role))
         specs = {key: _spec(drv) for key, drv in self.drivers.items()}
+        # per arm: its state and command keys, and the last driver state read with the message made of it
+        self._arm_keys = {
+            (pair, role): (keys.arm_state(ctx.site, pair, role), keys.joint_command(ctx.site, pair, role))
+            for pair, role in self.drivers
+        }
+        self._last_read: dict[tuple[str, str], tuple[object, ArmState]] = {}
         planners = {
             pair: ApproachPlanner(_kinematics(self.drivers[(pair, "slave")].config), cfg.assist.limits)
             for pair, pc in cfg.pairs.items()
@@ -138,9 +144,9 @@ class ArmController(Service):
         t0 = time.perf_counter()
         states = {key: self._read(key, drv) for key, drv in self.drivers.items()}
         if self._ticks % self._state_every == 0:
-            for (pair, role), state in states.items():
+            for key, state in states.items():
                 if state is not None:
-                    self.ctx.publish(keys.arm_state(self.ctx.site, pair, role), state)
+                    self.ctx.publish(self._arm_keys[key][0], state)
         self._ticks += 1
         self.core.tick(now_ns, states)
         self._carry_out(now_ns)
@@ -151,7 +157,10 @@ class ArmController(Service):
             s = drv.read_state()
         except ArmDriverError:
             return None  # no frame yet: the core's watchdog sees it as missing
-        return ArmState(
+        last = self._last_read.get(key)
+        if last is not None and last[0] is s:
+            return last[1]  # the driver handed back the same (immutable) state: the same message
+        msg = ArmState(
             t_ns=s.stamp_ns,
             pair=key[0],
             role=key[1],
@@ -162,6 +171,8 @@ class ArmController(Service):
             enabled=s.enabled,
             errors=sorted(f.value for f in s.faults),
         )
+        self._last_read[key] = (s, msg)
+        return msg
 
     def _carry_out(self, now_ns: int) -> None:
         while items := self.core.take():
@@ -194,7 +205,7 @@ class ArmController(Service):
         except ArmDriverError as exc:
             self._driver_error(cmd.pair, cmd.role, f"refused a {cmd.source} command: {exc}", now_ns)
             return
-        self.ctx.publish(keys.joint_command(self.ctx.site, cmd.pair, cmd.role), cmd)
+        self.ctx.publish(self._arm_keys[key][1], cmd)
 
     def _act(self, action: ArmAction, now_ns: int) -> None:
         drv = self.drivers[(action.pair, action.role)]

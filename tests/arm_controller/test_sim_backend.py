@@ -161,6 +161,24 @@ def test_feedback_older_than_the_stale_limit_is_flagged():
     assert link.net.clock.now_ns() - state.stamp_ns >= 0.09e9
 
 
+def test_a_frame_read_again_reports_stops_modes_and_staleness_that_came_after_it():
+    link = Link(stale_after_s=0.05)
+    link.run(0.02)
+    link.arm.paused = True  # no new frame from here on: every read below is of the same frame
+    link.driver.enable()
+    link.driver.set_mode(ArmMode.POSITION)
+    first = link.driver.read_state()
+    assert first.mode is ArmMode.POSITION and first.enabled and not first.faults
+    link.driver.emergency_stop()
+    assert ArmFault.EMERGENCY_STOP in link.driver.read_state().faults
+    link.driver.resume()
+    resumed = link.driver.read_state()
+    assert resumed.mode is ArmMode.IDLE and not resumed.enabled and ArmFault.EMERGENCY_STOP not in resumed.faults
+    link.run(0.1)
+    assert ArmFault.FEEDBACK_STALE in link.driver.read_state().faults
+    assert link.driver.read_state().stamp_ns == first.stamp_ns
+
+
 def test_binding_after_connect_is_refused():
     link = Link()
     with pytest.raises(ArmConnectionError, match="before connect"):

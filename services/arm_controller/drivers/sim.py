@@ -75,6 +75,9 @@ class SimArm(ArmDriver):
         self._pair = ""
         self._sub: Subscription | None = None
         self._latest: tuple[int, ArmStateMessage] | None = None
+        self._keys = ("", "")  # joints, target: fixed by bind()
+        # the state built from the latest frame, and what else it depends on: reads between frames reuse it
+        self._state: tuple[tuple[bool, bool, ArmMode, bool], ArmState] | None = None
 
     @property
     def capabilities(self) -> ArmCapabilities:
@@ -86,15 +89,19 @@ class SimArm(ArmDriver):
             raise ArmConnectionError(f"{self._name()} is connected; bind it before connect()")
         self._ctx, self._pair = ctx, pair
         self._clock = ctx.now_ns
+        role = self.role.value
+        self._keys = (keys.sim_arm_joints(ctx.site, pair, role), keys.sim_arm_target(ctx.site, pair, role))
         return self
 
     @property
     def joints_key(self) -> str:
-        return keys.sim_arm_joints(self._bound().site, self._pair, self.role.value)
+        self._bound()
+        return self._keys[0]
 
     @property
     def target_key(self) -> str:
-        return keys.sim_arm_target(self._bound().site, self._pair, self.role.value)
+        self._bound()
+        return self._keys[1]
 
     def _bound(self) -> ServiceContext:
         if self._ctx is None:
@@ -105,10 +112,11 @@ class SimArm(ArmDriver):
 
     def _on_joints(self, _key: str, msg: ArmStateMessage) -> None:
         self._latest = (self._clock(), msg)
+        self._state = None
 
     def _open(self) -> None:
         ctx = self._bound()
-        self._latest = None
+        self._latest, self._state = None, None
         self._sub = ctx.subscribe(self.joints_key, ArmStateMessage, self._on_joints, mode=Mode.LATEST, capacity=1)
 
     def _close(self) -> None:
@@ -120,12 +128,16 @@ class SimArm(ArmDriver):
         if self._latest is None:
             raise ArmConnectionError(f"no joint state from the simulated {self._name()} on {self.joints_key} yet")
         stamp_ns, msg = self._latest
+        stale = self._clock() - stamp_ns > self.config.stale_after_s * 1e9
+        depends = (stale, self.is_estopped, self.commanded_mode, self._enabled)
+        if self._state is not None and self._state[0] == depends:
+            return self._state[1]  # immutable: the same frame read again gives the same state
         faults = {_FAULTS.get(e, ArmFault.OTHER) for e in msg.errors}
-        if self._clock() - stamp_ns > self.config.stale_after_s * 1e9:
+        if stale:
             faults.add(ArmFault.FEEDBACK_STALE)
         if self.is_estopped:
             faults.add(ArmFault.EMERGENCY_STOP)
-        return ArmState(
+        state = ArmState(
             stamp_ns=stamp_ns,
             joint_positions=np.array(msg.q, dtype=np.float64),
             joint_velocities=np.array(msg.dq, dtype=np.float64),
@@ -134,10 +146,12 @@ class SimArm(ArmDriver):
             enabled=self._enabled and msg.enabled,
             faults=frozenset(faults),
         )
+        self._state = (depends, state)
+        return state
 
     def _put(self, q: list[float], gripper_m: float | None) -> None:
         cmd = JointCommand(t_ns=self._clock(), pair=self._pair, role=self.role.value, q=q, gripper_m=gripper_m)
-        self._bound().publish(self.target_key, cmd)
+        self._bound().publish(self._keys[1], cmd)
 
     def _send_joints(self, q: np.ndarray) -> None:
         self._put(q.tolist(), None)
