@@ -2,8 +2,9 @@
 
 A shaded grey oval on a darker background with dark eye sockets and pupils, brows, a nose line and a mouth
 curve, lightly blurred (REFERENCE.md §Face models). OpenCV's Haar cascade finds it and the fer mini-Xception
-reads its expression, so affect reaches the estimator through real pixels. The static parts (background, shaded
-oval, sockets) are cached per frame size; a frame costs about a millisecond.
+reads its expression, so affect reaches the estimator through real pixels. The geometry is for a 640×480 frame;
+a frame of another size shows the same face scaled to its width. The static parts (background, shaded oval,
+sockets) are cached; a 640×480 frame costs about a millisecond, a 320×240 one a quarter of that.
 """
 
 from dataclasses import dataclass
@@ -13,6 +14,7 @@ import cv2
 import numpy as np
 
 BACKGROUND = 55
+REFERENCE_WIDTH = 640  # the frame width the pixel geometry below is for
 FACE_AXES = (125, 160)  # half-width, half-height in px: a ~320 px face
 PATCH = 400  # square canvas the face is drawn on before it is tilted and placed
 NOISE_PAD = 64
@@ -132,9 +134,10 @@ def _draw_mouth(patch: np.ndarray, p: FaceParams) -> None:
 
 def _place(frame: np.ndarray, patch: np.ndarray, cx: float, cy: float) -> None:
     h, w = frame.shape
-    x0, y0 = round(cx) - PATCH // 2, round(cy) - PATCH // 2
+    n = patch.shape[0]
+    x0, y0 = round(cx) - n // 2, round(cy) - n // 2
     fx0, fy0 = max(x0, 0), max(y0, 0)
-    fx1, fy1 = min(x0 + PATCH, w), min(y0 + PATCH, h)
+    fx1, fy1 = min(x0 + n, w), min(y0 + n, h)
     if fx0 < fx1 and fy0 < fy1:
         frame[fy0:fy1, fx0:fx1] = patch[fy0 - y0 : fy1 - y0, fx0 - x0 : fx1 - x0]
 
@@ -142,20 +145,26 @@ def _place(frame: np.ndarray, patch: np.ndarray, cx: float, cy: float) -> None:
 def render_face(
     params: FaceParams, size: tuple[int, int] = (640, 480), rng: np.random.Generator | None = None
 ) -> np.ndarray:
-    """An (H, W, 3) uint8 RGB frame of the synthetic face; `size` is (width, height). With `rng`, mild sensor
-    noise is added (deterministic for a given seed); without it the frame is a pure function of `params`."""
+    """An (H, W, 3) uint8 RGB frame of the synthetic face; `size` is (width, height), the face and head offsets
+    scale with the width (from 640 px). With `rng`, mild sensor noise is added (deterministic for a given seed);
+    without it the frame is a pure function of `params`."""
     width, height = size
+    scale = width / REFERENCE_WIDTH
     patch = _base_patch().copy()
     _draw_brows(patch, params)
     _draw_eyes(patch, params)
     _draw_nose(patch)
     _draw_mouth(patch, params)
-    patch = cv2.GaussianBlur(patch, (5, 5), 1.2)
+    if scale != 1.0:  # drawn at full size, so that line widths and anti-aliasing scale too
+        n = max(1, round(PATCH * scale))
+        patch = cv2.resize(patch, (n, n), interpolation=cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR)
+    patch = cv2.GaussianBlur(patch, (5, 5), 1.2 * scale)
     if params.tilt_deg:
-        rot = cv2.getRotationMatrix2D((PATCH / 2, PATCH / 2), -params.tilt_deg, 1.0)
-        patch = cv2.warpAffine(patch, rot, (PATCH, PATCH), flags=cv2.INTER_LINEAR, borderValue=BACKGROUND)
+        n = patch.shape[0]
+        rot = cv2.getRotationMatrix2D((n / 2, n / 2), -params.tilt_deg, 1.0)
+        patch = cv2.warpAffine(patch, rot, (n, n), flags=cv2.INTER_LINEAR, borderValue=BACKGROUND)
     frame = _background((width, height)).copy()
-    _place(frame, patch, width / 2 + params.head_dx, height / 2 + params.head_dy)
+    _place(frame, patch, width / 2 + scale * params.head_dx, height / 2 + scale * params.head_dy)
     if rng is not None:
         plus, minus = _noise((width, height))
         ox, oy = (int(v) for v in rng.integers(0, NOISE_PAD, size=2))

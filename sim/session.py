@@ -60,6 +60,9 @@ class SessionPlan:
     signal_hz: float = 10.0
     camera_hz: float = 15.0
     face_hz: float = 10.0
+    # half a webcam's 640×480: the face is still ~160 px, far above the estimator's 64 px crops, and a frame
+    # renders and encodes in a quarter of the time
+    face_size: tuple[int, int] = (320, 240)
     arm_state_hz: float = 100.0
     frames: str = "compressed"  # "raw": uncompressed camera payloads (batch runs on the in-process bus)
     ppg_rate_hz: float = 55.0
@@ -343,7 +346,7 @@ class SimSession:
             out.append((keys.sim_rgbd_camera(site, self.camera.config.camera_id), self._rgbd(t_ns)))
         if self._due("face", self.plan.face_hz, t_ns) and self._fault("face") != "lost":
             params = self.face.step(1.0 / self.plan.face_hz, self.state)
-            img = render_face(params, rng=np.random.default_rng([self.plan.seed, self._seq]))
+            img = render_face(params, self.plan.face_size, rng=np.random.default_rng([self.plan.seed, self._seq]))
             self._seq += 1
             out.append((keys.sim_face_camera(site), encode_face_frame(t_ns, "sim-face", img, self._seq)))
         return out
