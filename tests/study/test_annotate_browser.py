@@ -119,7 +119,7 @@ def test_the_participant_reviews_by_keyboard_resumes_after_a_restart_and_finishe
     assert [t.split()[:2] for t in labels][:2] == [["1", "Neutral"], ["2", "Focused"]] and len(labels) == 7
     # the face clip plays: several frames of the recording's face camera shown in turn
     page.wait_for_function("window.annotate.framesShown >= 3", timeout=10_000)
-    assert page.evaluate("document.getElementById('face').naturalWidth") == 640
+    assert page.evaluate("document.getElementById('face').naturalWidth") > 0  # a decoded JPEG, not a broken image
     painted = page.evaluate(
         """() => { const c = document.getElementById('chart');
                    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;

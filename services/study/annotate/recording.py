@@ -108,7 +108,7 @@ def _read(path: Path, types: set[str], windows_ns: list[tuple[int, int]] | None)
         for lo, hi in windows_ns if windows_ns is not None else [(None, None)]:
             start = None if lo is None else max(0, lo - NS_MARGIN)
             end = None if hi is None else hi + NS_MARGIN
-            for _, channel, record in reader.iter_messages(topics=topics, start_time=start, end_time=end):
+            for _, channel, record in reader.iter_messages(topics=topics, starting_at=start, ending_at=end):
                 msg, _ = wire_payload(record.data, encodings[channel.topic])
                 if lo is None or lo <= msg.t_ns <= hi:
                     yield msg
