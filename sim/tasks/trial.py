@@ -60,6 +60,7 @@ class TaskTrial:
         self.errors: Counter[str] = Counter()
         self.done = False
         self.success: bool | None = None
+        self._inputs: tuple | None = None
         self._done_stages = rules.satisfied(self._items, self.objects, self._lift)
         self.progress = rules.progress(self._items, self._done_stages)
         self.pending: Subgoal | None = self._pending()
@@ -215,6 +216,11 @@ class TaskTrial:
     # progress, sub-goals, records
 
     def _refresh(self) -> None:
+        # the stages and the pending sub-goal are functions of what this key holds: skip them while it stands
+        key = self._rule_inputs()
+        if key == self._inputs:
+            return
+        self._inputs = key
         done = rules.satisfied(self._items, self.objects, self._lift)
         gained, lost = done - self._done_stages, self._done_stages - done
         self._done_stages = done
@@ -231,6 +237,15 @@ class TaskTrial:
             self._emit_subgoal()
         if len(done) == sum(len(i.stages) for i in self._items.values()):
             self._end(True)
+
+    def _rule_inputs(self) -> tuple:
+        """What stages, progress and the pending sub-goal depend on: each object's status, holder and slot,
+        whether it is held high enough to count as lifted, and which side of the table it is on."""
+        lift, centre = self._lift, self._centre_y
+        return tuple(
+            (o.status, o.holder, o.slot, o.status == "held" and o.base[2] >= lift, o.base[1] >= centre)
+            for o in self.objects.values()
+        )
 
     def _pending(self) -> Subgoal | None:
         return rules.pending(self._items, self.objects, self._done_stages, self._open_goal, self._handler)

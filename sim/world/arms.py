@@ -50,10 +50,10 @@ class ArmReading:
 
 def _servo_errors(servo: JointServo, bound: float) -> list[str]:
     errors = []
-    e = servo.tracking_error
-    worst = int(np.argmax(np.abs(e)))
-    if abs(e[worst]) > bound:
-        errors.append(f"tracking: j{worst + 1} is {abs(e[worst]):.2f} rad from its target (bound {bound:.2f} rad)")
+    e = np.abs(servo.tracking_error)
+    worst = int(e.argmax())
+    if e[worst] > bound:
+        errors.append(f"tracking: j{worst + 1} is {e[worst]:.2f} rad from its target (bound {bound:.2f} rad)")
     for j in servo.clamped:
         errors.append(f"target clamped: j{j + 1} target outside [{servo.lower[j]:.3f}, {servo.upper[j]:.3f}] rad")
     return errors
@@ -138,7 +138,7 @@ class SlaveArm(_ServoedArm):
         before = self._joints.q
         self._joints.step(dt)
         self._gripper.step(dt)
-        if not np.array_equal(before, self._joints.q):
+        if before is not self._joints.q and not (before == self._joints.q).all():  # a servo step makes a new q
             self.version += 1
 
     @property
@@ -209,11 +209,12 @@ class MasterArm(_ServoedArm):
         """Where the operator's hand holds the master (applied at the next step); False in motion mode,
         where the arm moves the hand rather than the hand the arm."""
         q = np.asarray(q, dtype=float)
-        if q.shape != self._joints.q.shape or not np.all(np.isfinite(q)):
+        if q.shape != self._joints.q.shape or not np.isfinite(q).all():
             raise ValueError(f"hand pose must be {self._joints.q.size} finite joint angles (rad), got {q!r}")
         if self._mode != "teach":
             return False
-        self._hand = (np.clip(q, self._joints.lower, self._joints.upper), float(np.clip(gripper_m, 0, GRIPPER_MAX_M)))
+        held = np.minimum(np.maximum(q, self._joints.lower), self._joints.upper)
+        self._hand = (held, min(max(float(gripper_m), 0.0), GRIPPER_MAX_M))
         return True
 
     def step(self, dt: float) -> None:
@@ -231,9 +232,9 @@ class MasterArm(_ServoedArm):
         if self._hand is None:
             self._joints.dq = np.zeros_like(self._joints.q)
             return
-        q, grip = self._hand
+        q, grip = self._hand  # a fresh array of hand_input's: the arm may keep it
         self._joints.dq = (q - self._joints.q) / dt
-        self._joints.q = q.copy()
+        self._joints.q = q
         self._gripper.opening = grip
         self._hand = None
 

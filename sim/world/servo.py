@@ -24,6 +24,8 @@ class JointServo:
     def __init__(self, config: ServoConfig, lower: np.ndarray, upper: np.ndarray, q0: np.ndarray) -> None:
         self._v_max = np.asarray(config.v_max, dtype=float)
         self._a_max = np.asarray(config.a_max, dtype=float)
+        self._two_a = 2.0 * self._a_max
+        self._limits: dict[float, tuple[np.ndarray, ...]] = {}
         self._gain = config.gain_per_s
         self._max_h = config.max_substep_s
         self.lower = np.asarray(lower, dtype=float)
@@ -35,11 +37,11 @@ class JointServo:
 
     def set_target(self, q_target: np.ndarray) -> None:
         q_target = np.asarray(q_target, dtype=float)
-        if q_target.shape != self.q.shape or not np.all(np.isfinite(q_target)):
+        if q_target.shape != self.q.shape or not np.isfinite(q_target).all():
             raise ValueError(f"joint target must be {self.q.size} finite angles (rad), got {q_target!r}")
-        outside = (q_target < self.lower) | (q_target > self.upper)
-        self.clamped = tuple(int(j) for j in np.flatnonzero(outside))
         self.target = np.minimum(np.maximum(q_target, self.lower), self.upper)
+        outside = self.target != q_target
+        self.clamped = tuple(int(j) for j in np.flatnonzero(outside)) if outside.any() else ()
 
     def hold(self) -> None:
         """Make the current position the target (the servo then brakes to a stop there)."""
@@ -49,30 +51,33 @@ class JointServo:
     @property
     def at_rest(self) -> bool:
         """At the target with zero speed (exactly: see the snap in `_substep`)."""
-        return bool(np.array_equal(self.q, self.target) and not self.dq.any())
+        return bool((self.q == self.target).all() and not self.dq.any())
 
     def step(self, dt: float) -> None:
         if self.at_rest:
             return
         n = max(1, math.ceil(dt / self._max_h - 1e-9))
         h = dt / n
-        dv_max = self._a_max * h
-        half = 0.5 * dv_max
+        limits = self._limits.get(h)
+        if limits is None:  # per substep length (a world steps at one or two): dv_max, −dv_max, dv_max/2, (dv_max/2)²
+            dv_max = self._a_max * h
+            limits = self._limits[h] = (dv_max, -dv_max, 0.5 * dv_max, 0.25 * dv_max * dv_max)
         for _ in range(n):
-            self._substep(h, dv_max, half)
+            self._substep(h, *limits)
 
-    def _substep(self, h: float, dv_max: np.ndarray, half: np.ndarray) -> None:
+    def _substep(self, h: float, dv_max: np.ndarray, dv_min: np.ndarray, half: np.ndarray, half2: np.ndarray) -> None:
         e = self.target - self.q
         distance = np.abs(e)
         # fastest speed that still stops at the target braking at a_max in steps of h: v²/2a + v·h/2 = |e|
-        stop = np.sqrt(half * half + 2.0 * self._a_max * distance) - half
+        stop = np.sqrt(half2 + self._two_a * distance) - half
         speed = np.minimum(np.minimum(self._v_max, stop), self._gain * distance)
-        dv = np.minimum(np.maximum(np.sign(e) * speed - self.dq, -dv_max), dv_max)
+        dv = np.minimum(np.maximum(np.copysign(speed, e) - self.dq, dv_min), dv_max)
         self.dq = self.dq + dv
         self.q = self.q + self.dq * h
         # settle exactly once within rounding of the target, so a resting arm's pose (and image) stops changing
-        settled = (np.abs(self.target - self.q) < SETTLE_RAD) & (np.abs(self.dq) < SETTLE_RAD_S)
-        if settled.any():
+        left = np.abs(self.target - self.q)
+        if left.min() < SETTLE_RAD:
+            settled = (left < SETTLE_RAD) & (np.abs(self.dq) < SETTLE_RAD_S)
             self.q[settled] = self.target[settled]
             self.dq[settled] = 0.0
 

@@ -78,6 +78,7 @@ class World:
         names = self.kinematics.link_names
         self._frame = {name: names.index(name) for name in ("link2", "link3", "link4", "link6", "tcp")}
         self._poses: dict[Pair, tuple[int, np.ndarray]] = {}
+        self._tcp: dict[Pair, tuple[int, np.ndarray]] = {}
         self._bodies: dict[Pair, tuple[tuple[int, float], tuple[Body, ...]]] = {}
 
     def step(self, dt: float) -> None:
@@ -106,10 +107,10 @@ class World:
 
     def tcp_pose(self, pair: Pair) -> np.ndarray:
         """World-frame 4×4 pose of a slave's TCP (tool z points from the wrist through the fingertips)."""
-        return self._link_poses(pair)[self._frame["tcp"]].copy()
+        return self._tcp_pose(pair).copy()
 
     def tcp_position(self, pair: Pair) -> np.ndarray:
-        return self._link_poses(pair)[self._frame["tcp"], :3, 3].copy()
+        return self._tcp_pose(pair)[:3, 3].copy()
 
     def arm_bodies(self, pair: Pair) -> tuple[Body, ...]:
         """The slave arm of `pair` as shapes in the world frame: base column, links, housing, two fingers."""
@@ -130,6 +131,19 @@ class World:
         bases = tuple(a[0] for a in arms)
         links = tuple(b for a in arms for b in a[1:])
         return WorldState(self.t_s, self.table, (*bases, *fixed), (*links, *moving))
+
+    def _tcp_pose(self, pair: Pair) -> np.ndarray:
+        """The TCP's world pose, recomputed only after the joints moved (alone: the task rules ask every step)."""
+        arm = self.slaves[pair]
+        cached = self._tcp.get(pair)
+        if cached is None or cached[0] != arm.version:
+            links = self._poses.get(pair)
+            if links is not None and links[0] == arm.version:
+                cached = (arm.version, links[1][self._frame["tcp"]])
+            else:
+                cached = (arm.version, self._T_world_base[pair] @ self.kinematics.fk(arm.q))
+            self._tcp[pair] = cached
+        return cached[1]
 
     def _link_poses(self, pair: Pair) -> np.ndarray:
         """World-frame poses of the slave's link frames and TCP, recomputed only after the joints moved."""
