@@ -16,6 +16,8 @@ Statistics need ≥ 25 % of a sensor's expected samples.
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -142,13 +144,14 @@ class MotionExtractor:
             row.set(f"{kind}_coverage", min(1.0, len(tw) / expected))
             if len(tw) < max(4.0, MIN_STATS_COVERAGE * expected):
                 continue
-            _vector_stats(row, kind, v)
+            dev = v - np.add.reduce(v, axis=0) / len(v)  # v − v.mean(axis=0): the same sum and division
+            _vector_stats(row, kind, v, dev)
             if kind != "mag":
-                activity.append(_active_fraction(kind, v))
+                activity.append(_active_fraction(kind, v, dev))
             if kind == "acc":
                 row.set("jerk_rms_mg_per_s", jerk_rms(tw, v, self.rates_hz[kind]))
                 if _spectrum_ok(tw, expected, self.rates_hz[kind]):
-                    abs_power, rel = tremor_power(tw, v)
+                    abs_power, rel = _tremor_power(tw, dev)
                     row.set("tremor_power_mg2", abs_power)
                     row.set("tremor_rel", rel)
         if activity:
@@ -158,54 +161,75 @@ class MotionExtractor:
 
 _UNITS = {"acc": "mg", "gyro": "dps", "mag": "gauss"}
 
+# The statistics below are written as the reductions numpy's mean and std perform (add.reduce, divide, subtract,
+# square, add.reduce, divide, sqrt), so the values are the same bit for bit, without the Python layers around
+# them: at 10 Hz per forearm those cost more than the arithmetic on a 2 s window.
 
-def _vector_stats(row: FeatureRow, kind: str, v: np.ndarray) -> None:
-    unit = _UNITS[kind]
+
+def _vector_stats(row: FeatureRow, kind: str, v: np.ndarray, dev: np.ndarray) -> None:
+    """Magnitude mean and std, per-axis std; `dev` is v less its mean over the window."""
+    unit, n = _UNITS[kind], len(v)
     mag = np.sqrt(np.einsum("ij,ij->i", v, v))
-    row.set(f"{kind}_mag_mean_{unit}", float(mag.mean()))
-    row.set(f"{kind}_mag_std_{unit}", float(mag.std()))
-    for axis, s in zip("xyz", v.std(axis=0), strict=True):
-        row.set(f"{kind}_{axis}_std_{unit}", float(s))
+    mag_mean = np.add.reduce(mag) / n
+    mag_dev = mag - np.add.reduce(mag, keepdims=True) / n
+    row.set(f"{kind}_mag_mean_{unit}", float(mag_mean))
+    row.set(f"{kind}_mag_std_{unit}", math.sqrt(np.add.reduce(mag_dev * mag_dev) / n))
+    for axis, s in zip("xyz", np.sqrt(np.add.reduce(dev * dev, axis=0) / n).tolist(), strict=True):
+        row.set(f"{kind}_{axis}_std_{unit}", s)
 
 
-def _active_fraction(kind: str, v: np.ndarray) -> float:
+def _active_fraction(kind: str, v: np.ndarray, dev: np.ndarray) -> float:
     """Share of samples in motion: ACC away from its window mean (gravity + posture), or GYRO turning."""
     if kind == "acc":
-        dev = v - v.mean(axis=0)
-        return float(np.mean(np.einsum("ij,ij->i", dev, dev) > ACTIVE_ACC_MG**2))
-    return float(np.mean(np.einsum("ij,ij->i", v, v) > ACTIVE_GYRO_DPS**2))
+        return np.count_nonzero(np.einsum("ij,ij->i", dev, dev) > ACTIVE_ACC_MG**2) / len(v)
+    return np.count_nonzero(np.einsum("ij,ij->i", v, v) > ACTIVE_GYRO_DPS**2) / len(v)
 
 
 def jerk_rms(t_ns: np.ndarray, acc_mg: np.ndarray, rate_hz: float) -> float:
     """RMS magnitude of the time derivative of acceleration (mG/s), over sample pairs not split by a gap."""
-    dt = np.diff(t_ns) / NS_PER_S
+    dt = (t_ns[1:] - t_ns[:-1]) / NS_PER_S
     ok = dt <= MAX_SPECTRUM_GAP_SAMPLES / rate_hz
-    if not ok.any():
+    n_ok = np.count_nonzero(ok)
+    if n_ok == 0:
         return float("nan")
-    jerk = np.diff(acc_mg, axis=0)[ok] / dt[ok, None]
-    return float(np.sqrt(np.mean(np.einsum("ij,ij->i", jerk, jerk))))
+    d_acc = acc_mg[1:] - acc_mg[:-1]
+    jerk = d_acc / dt[:, None] if n_ok == len(ok) else d_acc[ok] / dt[ok, None]
+    return math.sqrt(np.add.reduce(np.einsum("ij,ij->i", jerk, jerk)) / n_ok)
 
 
 def _spectrum_ok(t_ns: np.ndarray, expected: float, rate_hz: float) -> bool:
     if len(t_ns) < MIN_SPECTRUM_COVERAGE * expected or len(t_ns) < 8:
         return False
-    return float(np.max(np.diff(t_ns))) <= MAX_SPECTRUM_GAP_SAMPLES * NS_PER_S / rate_hz
+    return int((t_ns[1:] - t_ns[:-1]).max()) <= MAX_SPECTRUM_GAP_SAMPLES * NS_PER_S / rate_hz
 
 
 def tremor_power(t_ns: np.ndarray, acc_mg: np.ndarray) -> tuple[float, float]:
     """4–12 Hz power of the acceleration (mG², summed over axes, so orientation does not matter) and its share
     of the power above 0.5 Hz; one Hann-windowed periodogram of the linearly detrended window."""
+    return _tremor_power(t_ns, acc_mg - acc_mg.mean(axis=0))
+
+
+def _tremor_power(t_ns: np.ndarray, centred: np.ndarray) -> tuple[float, float]:
+    """`tremor_power` of the acceleration less its window mean."""
     n = len(t_ns)
     fs = (n - 1) * NS_PER_S / float(t_ns[-1] - t_ns[0])
-    x = np.arange(n) - (n - 1) / 2.0
-    centred = acc_mg - acc_mg.mean(axis=0)
-    slope = (x @ centred) / (x @ x)
-    detrended = centred - np.outer(x, slope)
-    w = np.hanning(n)
+    x, xx, w, ww = _periodogram_terms(n)
+    slope = (x @ centred) / xx
+    detrended = centred - x[:, None] * slope  # np.outer(x, slope)
     spec = np.abs(np.fft.rfft(detrended * w[:, None], axis=0)) ** 2
-    psd = spec.sum(axis=1) * 2.0 / (fs * float(w @ w))
-    f = np.fft.rfftfreq(n, 1.0 / fs)
+    psd = spec.sum(axis=1) * 2.0 / (fs * ww)
+    f = np.arange(n // 2 + 1) * (1.0 / (n * (1.0 / fs)))  # np.fft.rfftfreq(n, 1 / fs)
     df = fs / n
     band = float(psd[(f >= TREMOR_BAND_HZ[0]) & (f <= TREMOR_BAND_HZ[1])].sum() * df)
     total = float(psd[f >= TOTAL_BAND_LOW_HZ].sum() * df)
     return band, (band / total if total > 0 else float("nan"))
+
+
+@functools.lru_cache(maxsize=16)
+def _periodogram_terms(n: int) -> tuple[np.ndarray, float, np.ndarray, float]:
+    """For an n-sample window: the centred sample index x and x·x (detrending), the Hann window w and w·w."""
+    x = np.arange(n) - (n - 1) / 2.0
+    w = np.hanning(n)
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, float(x @ x), w, float(w @ w)
