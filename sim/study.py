@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from common import keys
-from common.bus import InProcNetwork, Mode
+from common.bus import Bus, InProcNetwork, Mode
 from common.labels import GROUPS
 from common.messages import (
     AffectEstimate,
@@ -37,6 +37,7 @@ from services.estimator.training.study import WINDOW_ARRAYS
 from services.session.baseline import SETTLE_S, BaselineRecording
 from sim.operator.survey import answer_survey, task_experience
 from sim.operator.traits import OperatorTraits
+from sim.stack import Stack
 
 # Batch rates: what the study needs, not what the live demo shows (perception only matters for assists,
 # and its targets stay fresh at a few frames per second).
@@ -74,9 +75,9 @@ class ParticipantRun:
 _WINDOW_KEYS = WINDOW_ARRAYS[:-3]
 
 
-def _collect(run: ParticipantRun, network: InProcNetwork) -> None:
-    bus = network.session()
-    site = network.site
+def collect(run: ParticipantRun, bus: Bus, site: str) -> None:
+    """Subscribes `run`'s collectors on `bus`: trials, self-annotations, estimates with their input windows,
+    assist episodes (any bus: the batch stack's, or a live site's for the session runner)."""
 
     def on_task(_k: str, ev: TaskEvent) -> None:
         if ev.kind == "start" and run.baseline is not None:  # the rest before the first trial is over
@@ -175,18 +176,45 @@ def _window(run: ParticipantRun, task: int, trial: int, t_s: float, t_ns: int) -
         run.backbone = face.backbone
 
 
-def run_participant(
+@dataclass
+class ParticipantSim:
+    """One participant's batch stack with the study's collectors attached; open until `finish`."""
+
+    run: ParticipantRun
+    network: InProcNetwork
+    stack: Stack
+    seed: int
+    tasks: list[int]
+
+    def run_until_done(self, max_s: float) -> float:
+        """Runs the schedule to its end (then 1 s more for the last trial's annotations); simulated seconds."""
+        simulated = self.stack.run_until_done(max_s=max_s)
+        self.network.run_for(1.0)
+        return simulated
+
+    def finish(self) -> ParticipantRun:
+        """Episodes and the questionnaire, then the stack stops."""
+        coordinator = self.stack.services["coordinator"].service
+        self.run.episodes = dict(coordinator.health_extra()) if hasattr(coordinator, "health_extra") else {}
+        self.run.surveys = _surveys(self.run, self.stack.sim.session.traits, self.seed, self.tasks)
+        self.stack.close()
+        return self.run
+
+
+def start_participant(
     participant: str,
     group: str,
     seed: int,
     tasks: list[int],
     trials: int,
-    out: Path,
     baseline_s: float = 0.0,
     traits: dict[str, float] | None = None,
-) -> Path:
-    """Runs one participant's whole schedule in batch and writes its part of the study: with `baseline_s`, a
-    neutral-state baseline at rest first (its features → part/baseline.json); `traits` fix operator traits."""
+    estimator: tuple[str, ...] = (),
+    recorder: tuple[str, ...] | None = None,
+) -> ParticipantSim:
+    """Starts one participant's stack at rest: with `baseline_s`, a neutral-state baseline is recorded before
+    the first trial (run.baseline_result once it starts); `traits` fix operator traits; `estimator` adds
+    estimator settings (a baseline or an adapted model); `recorder` settings record the run to MCAP."""
     import logging
 
     from sim.stack import start_stack
@@ -194,7 +222,7 @@ def run_participant(
     logging.basicConfig(level=logging.ERROR)
     network = InProcNetwork("study")
     run = ParticipantRun(participant, group)
-    _collect(run, network)
+    collect(run, network.session(), network.site)
     sim = [
         f"participant={participant!r}",
         f"group={group!r}",
@@ -209,16 +237,28 @@ def run_participant(
         run.baseline.begin(network.clock.now_ns())
     if traits:
         sim.append("traits={" + ", ".join(f"{k} = {float(v)}" for k, v in traits.items()) + "}")
-    stack = start_stack(
-        network, overrides={"sim": sim, "arm_controller": BATCH_ARM, "estimator": [f"operator={participant!r}"]}
-    )
+    overrides = {"sim": sim, "arm_controller": BATCH_ARM, "estimator": [f"operator={participant!r}", *estimator]}
+    if recorder is not None:
+        overrides["recorder"] = list(recorder)
+    stack = start_stack(network, overrides=overrides, with_recorder=recorder is not None)
+    return ParticipantSim(run, network, stack, seed, list(tasks))
+
+
+def run_participant(
+    participant: str,
+    group: str,
+    seed: int,
+    tasks: list[int],
+    trials: int,
+    out: Path,
+    baseline_s: float = 0.0,
+    traits: dict[str, float] | None = None,
+) -> Path:
+    """Runs one participant's whole schedule in batch and writes its part of the study (`start_participant`)."""
     t0 = time.perf_counter()
-    simulated = stack.run_until_done(max_s=len(tasks) * trials * 240.0)
-    network.run_for(1.0)  # the last trial's annotations
-    coordinator = stack.services["coordinator"].service
-    run.episodes = dict(coordinator.health_extra()) if hasattr(coordinator, "health_extra") else {}
-    run.surveys = _surveys(run, stack.sim.session.traits, seed, tasks)
-    stack.close()
+    ps = start_participant(participant, group, seed, tasks, trials, baseline_s, traits)
+    simulated = ps.run_until_done(max_s=baseline_s + len(tasks) * trials * 240.0)
+    run = ps.finish()
     part = out / "parts" / participant
     _write_part(run, part, {"simulated_s": simulated, "wall_s": time.perf_counter() - t0})
     return part
