@@ -106,6 +106,11 @@ COMMANDS: tuple[Command, ...] = (
         "the comparison table: fusion vs face-only, physiology-only and prior on held-out participants",
         "services.estimator.baselines",
     ),
+    Command(
+        "session",
+        "a guided study session: consent, sensor checks, baseline, trials, self-annotation, adaptation, survey",
+        "services.session.cli",
+    ),
     Command("bench", "run the benchmarks and print their figures against targets and baselines", "services.bench"),
 )
 
