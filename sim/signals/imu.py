@@ -10,6 +10,7 @@ noise and is quantised like the device's output.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,6 +33,14 @@ TREMOR_LINES = 3
 # Sensor position relative to the forearm's centre of rotation (elbow), metres, sensor frame.
 LEVER_ARM_M = np.array([0.15, 0.0, 0.0])
 IMU_FAULTS = ("dropout",)
+# a @ _LEVER_CROSS = a × LEVER_ARM_M for row vectors a
+_LEVER_CROSS = np.array(
+    [
+        [0.0, -LEVER_ARM_M[2], LEVER_ARM_M[1]],
+        [LEVER_ARM_M[2], 0.0, -LEVER_ARM_M[0]],
+        [-LEVER_ARM_M[1], LEVER_ARM_M[0], 0.0],
+    ]
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,15 +95,22 @@ class ForearmTrack:
     """Forearm motion from a stream of poses (newest last): orientation slerped between them, angular velocity
     and acceleration from their differences, interpolated; outside the samples the nearest is held.
 
-    Plain 3×3 maths (the rotation between two poses 20 ms apart is far from π), evaluated only over the few
-    poses around the asked times: this runs at every IMU step of a session.
+    Plain 3×3 maths (the rotation between two poses 20 ms apart is far from π). Each pose's differences to the
+    one before are worked out once, as it arrives; a call evaluates only the few poses around the asked times:
+    this runs at every IMU step of a session.
     """
 
     def __init__(self, period_ns: int = 20_000_000, maxlen: int = 64) -> None:
         self._period = period_ns
+        # per pose k: time, orientation, and over the interval (k−1, k) its body-frame turn (rotation vector),
+        # its mean world angular velocity, and the sensor's acceleration at pose k−1 (zeros where undefined)
         self._t: deque[int] = deque(maxlen=maxlen)
         self._R: deque[np.ndarray] = deque(maxlen=maxlen)
-        self._p: deque[np.ndarray] = deque(maxlen=maxlen)
+        self._phi: deque[np.ndarray] = deque(maxlen=maxlen)
+        self._omega: deque[np.ndarray] = deque(maxlen=maxlen)
+        self._acc: deque[np.ndarray] = deque(maxlen=maxlen)
+        self._v = np.zeros(3)
+        self._p = np.zeros(3)
 
     def due(self, t_ns: int) -> bool:
         """Whether a pose at `t_ns` would be kept (one per period is plenty for forearm motion)."""
@@ -102,10 +118,21 @@ class ForearmTrack:
 
     def add(self, t_ns: int, T: np.ndarray) -> None:
         """A 4×4 pose at `t_ns`; ignored unless `due`."""
-        if self.due(t_ns):
-            self._t.append(t_ns)
-            self._R.append(T[:3, :3].copy())
-            self._p.append(T[:3, 3].copy())
+        if not self.due(t_ns):
+            return
+        R, p = T[:3, :3].copy(), T[:3, 3].copy()
+        phi = omega = acc = np.zeros(3)
+        if self._t:
+            dt = (t_ns - self._t[-1]) / 1e9
+            phi = _log_so3(self._R[-1].T @ R)
+            omega = self._R[-1] @ phi / dt
+            v = (p - self._p) / dt
+            if len(self._t) > 1:
+                acc = (v - self._v) / ((t_ns - self._t[-2]) / 2e9)
+            self._v = v
+        self._p = p
+        for store, value in ((self._t, t_ns), (self._R, R), (self._phi, phi), (self._omega, omega), (self._acc, acc)):
+            store.append(value)
 
     def __call__(self, t_ns: np.ndarray) -> ForearmState:
         times = np.asarray(self._t, dtype=np.float64)
@@ -117,40 +144,38 @@ class ForearmTrack:
         k0 = max(0, int(np.searchsorted(times, tq.min(), "right")) - 3)
         times = times[k0:]
         R = np.array(list(islice(self._R, k0, None)))
-        p = np.array(list(islice(self._p, k0, None)))
-        dt = np.diff(times) / 1e9
-        phi = _log_so3(np.swapaxes(R[:-1], 1, 2) @ R[1:])  # body-frame turn over each interval
-        j = np.clip(np.searchsorted(times, tq, "right") - 1, 0, len(times) - 2)
+        phi = np.array(list(islice(self._phi, k0 + 1, None)))
+        j = np.minimum(np.searchsorted(times, tq, "right") - 1, len(times) - 2)
         s = (tq - times[j]) / (times[j + 1] - times[j])
         rotation = R[j] @ _exp_so3(s[:, None] * phi[j])
-        omega_world = np.einsum("nij,nj->ni", R[:-1], phi) / dt[:, None]
         mid = (times[1:] + times[:-1]) / 2
+        omega_world = np.array(list(islice(self._omega, k0 + 1, None)))
         omega = np.column_stack([np.interp(tq, mid, omega_world[:, k]) for k in range(3)])
-        v = np.diff(p, axis=0) / dt[:, None]
-        a = np.diff(v, axis=0) / ((dt[1:] + dt[:-1]) / 2)[:, None]
+        a = np.array(list(islice(self._acc, k0 + 2, None)))
         acc = np.column_stack([np.interp(tq, times[1:-1], a[:, k]) for k in range(3)])
         return ForearmState(rotation, _inverse_apply(rotation, omega), acc)
 
 
 def _log_so3(R: np.ndarray) -> np.ndarray:
-    """Rotation vectors (n×3) of rotation matrices (n×3×3) turning by less than π."""
-    w = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
-    sin = np.linalg.norm(w, axis=1)
-    angle = np.arctan2(sin, 0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0))
-    scale = np.divide(angle, sin, out=np.ones_like(sin), where=sin > 1e-12)
-    return w * scale[:, None]
+    """Rotation vector of a rotation matrix turning by less than π."""
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    sin = math.hypot(*w)
+    angle = math.atan2(sin, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
+    return w * (angle / sin) if sin > 1e-12 else w
+
+
+# K = [φ]× as φ @ _CROSS: the skew-symmetric matrix of a rotation vector
+_CROSS = np.array([[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], float)
 
 
 def _exp_so3(phi: np.ndarray) -> np.ndarray:
-    """Rotation matrices (n×3×3) of rotation vectors (n×3), by Rodrigues' formula."""
-    angle = np.linalg.norm(phi, axis=1)
-    safe = np.where(angle > 1e-12, angle, 1.0)
-    a = np.where(angle > 1e-12, np.sin(angle) / safe, 1.0)
-    b = np.where(angle > 1e-12, (1.0 - np.cos(angle)) / (safe * safe), 0.5)
-    K = np.zeros((len(phi), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = phi[:, 2], -phi[:, 1], phi[:, 0]
-    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+    """Rotation matrices (n×3×3) of rotation vectors (n×3), by Rodrigues' formula R = I + a·K + b·K²
+    with a = sin θ/θ and b = (1 − cos θ)/θ² = ½·(sin(θ/2)/(θ/2))²."""
+    K = (phi @ _CROSS).reshape(-1, 3, 3)
+    angle = np.sqrt((phi * phi).sum(axis=1))
+    a = np.sinc(angle / np.pi)[:, None, None]
+    b = 0.5 * np.sinc(angle / (2 * np.pi))[:, None, None] ** 2
+    return np.eye(3) + a * K + b * (K @ K)
 
 
 def _inverse_apply(R: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -241,7 +266,7 @@ class ImuSynth:
         t_s = (t_ns - self._t0) / NS_PER_S
         if kind == "acc":
             specific_force = state.linear_acceleration + np.array([0.0, 0.0, G0])
-            tangential = np.cross(tremor * self._tremor.omega_dot(t_s), LEVER_ARM_M)
+            tangential = (tremor * self._tremor.omega_dot(t_s)) @ _LEVER_CROSS  # ω̇ × r
             true = (_inverse_apply(state.rotation, specific_force) + tangential) * (1000.0 / G0)
             quantum = 1.0
         elif kind == "gyro":
