@@ -26,6 +26,7 @@ RR_CLAMP_MS = (330.0, 1800.0)
 # Variability at hrv_scale = 1, as fractions of the mean RR: RSA amplitude, LF (AR(1), τ = 4 s) and HF sd.
 # At 70 bpm this gives an RMSSD of roughly 35 ms, a typical resting value.
 RSA_REL, LF_REL, HF_REL, LF_TAU_S = 0.035, 0.03, 0.015, 4.0
+_BACK = np.arange(int(np.ceil(PULSE_SUPPORT_S / (RR_CLAMP_MS[0] / 1e3))) + 1)  # beats back from the last onset
 # Motion artefacts: band-limited noise, at motion = 1 about three pulse amplitudes (sd).
 ARTEFACT_BAND_HZ, ARTEFACT_GAIN = (0.3, 4.0), 3.0
 
@@ -66,15 +67,13 @@ class _BeatTrain:
 
     def pulse(self, t_s: np.ndarray) -> np.ndarray:
         """Sum of the pulse kernels of the beats that shape each time."""
-        out = np.zeros_like(t_s)
         last = np.searchsorted(self.onsets, t_s, side="right") - 1
-        for back in range(int(np.ceil(PULSE_SUPPORT_S / (RR_CLAMP_MS[0] / 1e3))) + 1):
-            idx = last - back
-            ok = idx >= 0
-            tau = t_s[ok] - self.onsets[idx[ok]]
-            out[ok] += np.exp(-0.5 * ((tau - SYSTOLIC_S) / SYSTOLIC_WIDTH_S) ** 2)
-            out[ok] += DICROTIC_GAIN * np.exp(-0.5 * ((tau - DICROTIC_S) / DICROTIC_WIDTH_S) ** 2)
-        return out
+        idx = last[:, None] - _BACK  # the beats that can still shape each time (idx < 0: none)
+        tau = t_s[:, None] - self.onsets[np.maximum(idx, 0)]
+        kernel = np.exp(-0.5 * ((tau - SYSTOLIC_S) / SYSTOLIC_WIDTH_S) ** 2) + DICROTIC_GAIN * np.exp(
+            -0.5 * ((tau - DICROTIC_S) / DICROTIC_WIDTH_S) ** 2
+        )
+        return np.where(idx >= 0, kernel, 0.0).sum(axis=1)
 
     def forget_before(self, t_s: float) -> None:
         """Keep memory bounded: onsets older than the pulse support no longer shape anything."""
@@ -116,7 +115,7 @@ class PpgSynth:
         self._last = np.rint(np.append(self._dc + self._ambient, self._ambient)).astype(np.int32)
         b, a = signal.butter(2, ARTEFACT_BAND_HZ, btype="bandpass", fs=rate_hz)
         self._artefact_ba = (b, a)
-        self._artefact_zi = np.zeros(len(a) - 1)
+        self._artefact_zi = [0.0] * (len(a) - 1)
         self._drift = 0.0
         self._peaks_until = -np.inf
 
@@ -186,17 +185,33 @@ class PpgSynth:
         """Slow baseline drift: an AR(1) with a 20 s time constant and 0.3 % standard deviation."""
         rho = np.exp(-1.0 / (20.0 * self.rate_hz))
         e = self._rng.standard_normal(n) * 0.003 * np.sqrt(1 - rho**2)
-        out, _ = signal.lfilter([1.0], [1.0, -rho], e, zi=[rho * self._drift])
-        self._drift = float(out[-1])
-        return out
+        out, y = [], self._drift
+        for x in e.tolist():  # a handful of samples per step: a loop beats lfilter's set-up
+            y = rho * y + x
+            out.append(y)
+        self._drift = y
+        return np.array(out)
 
     def _artefact_series(self, n: int) -> np.ndarray:
         """Band-limited (0.3–4 Hz) noise of about unit sd: the shape of motion artefacts, continuous across calls."""
         b, a = self._artefact_ba
         # White noise of variance (fs/2)/bandwidth leaves about unit variance in the pass band at any rate.
         e = self._rng.standard_normal(n) * np.sqrt(self.rate_hz / 2.0 / (ARTEFACT_BAND_HZ[1] - ARTEFACT_BAND_HZ[0]))
-        out, self._artefact_zi = signal.lfilter(b, a, e, zi=self._artefact_zi)
-        return out
+        return self._filter(b, a, e)
+
+    def _filter(self, b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """`signal.lfilter(b, a, x, zi)` (direct form II transposed, a[0] = 1) carrying its state across calls,
+        as a plain loop: a step has only a handful of samples."""
+        bs, as_, z = b.tolist(), a.tolist(), self._artefact_zi
+        m = len(z)
+        out = []
+        for xi in x.tolist():
+            y = bs[0] * xi + z[0]
+            for k in range(m - 1):
+                z[k] = bs[k + 1] * xi - as_[k + 1] * y + z[k + 1]
+            z[m - 1] = bs[m] * xi - as_[m] * y
+            out.append(y)
+        return np.array(out)
 
     def _saturate(self, counts: np.ndarray) -> np.ndarray:
         """An over-driven front end: the gain puts the least-absorbing 40 % of each pulse's swing on the rail."""
