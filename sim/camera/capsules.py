@@ -81,22 +81,14 @@ def footprints(
     # grid coordinates: grid pixel k's centre is full-resolution pixel k·scale + (scale − 1)/2
     u = (fx * mx + ppx - (scale - 1) / 2) / scale
     v = (fy * my + ppy - (scale - 1) / 2) / scale
-    half = half / scale + 0.5  # + rounding margin
+    half = half / scale + 0.05  # + a margin for rounding
     top = np.where(ok, np.ceil(v.min(axis=1) - half), 0).clip(0, rows_n).astype(np.intp)
     bottom = np.where(ok, np.floor(v.max(axis=1) + half) + 1, rows_n).clip(0, rows_n).astype(np.intp)
     counts = np.maximum(bottom - top, 0)
     cap_of_row = np.repeat(np.arange(len(caps)), counts)
     row = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts - top, counts)
-    va, vb, ua, ub, h = v[cap_of_row, 0], v[cap_of_row, 1], u[cap_of_row, 0], u[cap_of_row, 1], half[cap_of_row]
-    dv = vb - va
-    flat = np.abs(dv) < 1e-9
-    dv = np.where(flat, 1.0, dv)
-    s1, s2 = (row - h - va) / dv, (row + h - va) / dv
-    lo = np.where(flat, 0.0, np.minimum(s1, s2)).clip(0.0, 1.0)
-    hi = np.where(flat, 1.0, np.maximum(s1, s2)).clip(0.0, 1.0)
-    u_lo, u_hi = ua + lo * (ub - ua), ua + hi * (ub - ua)
-    c0 = np.ceil(np.minimum(u_lo, u_hi) - h).clip(0, cols_n)
-    c1 = (np.floor(np.maximum(u_lo, u_hi) + h) + 1).clip(0, cols_n)
+    lo, hi = _row_spans(u[cap_of_row], v[cap_of_row], half[cap_of_row], row)
+    c0, c1 = np.ceil(lo).clip(0, cols_n), (np.floor(hi) + 1).clip(0, cols_n)
     whole = ~ok[cap_of_row]
     c0, c1 = np.where(whole, 0, c0).astype(np.intp), np.where(whole, cols_n, c1).astype(np.intp)
     width = np.maximum(c1 - c0, 0)
@@ -104,6 +96,37 @@ def footprints(
     idx = np.arange(width.sum()) + np.repeat(row * cols_n + c0 - (np.cumsum(width) - width), width)
     sizes = np.bincount(which, minlength=len(caps))
     return Footprints(idx, which, sizes, _bounding_rects(counts, row, c0, c1, cols_n))
+
+
+def _row_spans(u: np.ndarray, v: np.ndarray, h: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row: the columns of row y within h of the segment (u[:, 0], v[:, 0])–(u[:, 1], v[:, 1]), as
+    [lo, hi] (lo > hi: none). That set is convex: the span from the two end discs and the band between them."""
+    inf = np.inf
+    lo, hi = np.full(len(y), inf), np.full(len(y), -inf)
+    for k in (0, 1):
+        w2 = h * h - (y - v[:, k]) ** 2
+        w = np.sqrt(np.maximum(w2, 0.0))
+        lo = np.where(w2 >= 0, np.minimum(lo, u[:, k] - w), lo)
+        hi = np.where(w2 >= 0, np.maximum(hi, u[:, k] + w), hi)
+    du, dv = u[:, 1] - u[:, 0], v[:, 1] - v[:, 0]
+    length = np.hypot(du, dv)
+    y0 = y - v[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # across the axis: |(−dv·x′ + du·y0)/L| ≤ h; along it: 0 ≤ (du·x′ + dv·y0)/L ≤ L, with x′ = x − u0
+        a1, a2 = (du * y0 - h * length) / dv, (du * y0 + h * length) / dv
+        b1, b2 = -dv * y0 / du, (length * length - dv * y0) / du
+    level = np.abs(dv) < 1e-9  # across is all or nothing
+    across = np.abs(du * y0) <= h * length
+    band_lo = np.where(level, np.where(across, -inf, inf), np.minimum(a1, a2))
+    band_hi = np.where(level, np.where(across, inf, -inf), np.maximum(a1, a2))
+    upright = np.abs(du) < 1e-9  # along is all or nothing
+    along = (dv * y0 >= 0) & (dv * y0 <= length * length)
+    band_lo = np.maximum(band_lo, np.where(upright, np.where(along, -inf, inf), np.minimum(b1, b2)))
+    band_hi = np.minimum(band_hi, np.where(upright, np.where(along, inf, -inf), np.maximum(b1, b2)))
+    band = (band_lo <= band_hi) & (length > 1e-9)
+    lo = np.where(band, np.minimum(lo, u[:, 0] + band_lo), lo)
+    hi = np.where(band, np.maximum(hi, u[:, 0] + band_hi), hi)
+    return lo, hi
 
 
 def _bounding_rects(
