@@ -113,12 +113,10 @@ class RgbdCamera:
                 mine[r0:r1, c0:c1] = clean[r0:r1, c0:c1]
         caps = [b for b in state.moving if isinstance(b, Capsule)]
         touched = self._draw_capsules(caps, frame, self.config.shading.capsule_downsample)
-        for body in state.moving:
-            if not isinstance(body, Capsule) and (rect := self._draw(body, frame)) is not None:
-                touched.append(rect)
-        for r0, r1, c0, c1 in touched:
+        drawn = [rect for b in state.moving if not isinstance(b, Capsule) and (rect := self._draw(b, frame))]
+        for r0, r1, c0, c1 in drawn:
             frame.depth[r0:r1, c0:c1] = self._to_z16(frame.z[r0:r1, c0:c1])
-        self._dirty = touched
+        self._dirty = touched + drawn
         self._last = state
         return frame.color.copy(), frame.depth.copy()
 
@@ -127,7 +125,7 @@ class RgbdCamera:
         if self._fixed is not None and self._fixed[0] == key:
             return self._fixed[1]
         table = self._table_layer(state.table)
-        layer = _Layer(table.color.copy(), table.z.copy(), table.depth)
+        layer = _Layer(table.color.copy(), table.z.copy(), table.depth.copy())
         for body in state.fixed:
             if not isinstance(body, Capsule):
                 self._draw(body, layer)
@@ -159,15 +157,15 @@ class RgbdCamera:
 
     def _draw_capsules(self, caps: Sequence[Capsule], layer: _Layer, scale: int) -> list[Rect]:
         """Casts capsules on the 1/scale ray grid over their footprints, resolves their overlaps and shades
-        them there, then draws them into `layer` in scale×scale blocks."""
+        them there, then draws them into `layer` (colour, Z and Z16) in scale×scale blocks."""
         if not caps:
             return []
         c = self.config
         grid, width = self._grids[scale]
         fp = footprints(caps, self._T_cam_world, (c.fx, c.fy, c.ppx, c.ppy), scale, (c.height // scale, width))
         t, shade = cast_capsules(caps, fp, grid, self._centre, self._light)
-        hit = t < np.inf  # nan (a miss) compares False
-        idx, which, t, shade = fp.idx[hit], fp.which[hit], t[hit], shade[hit]
+        hit = np.flatnonzero(t < np.inf)  # nan (a miss) compares False
+        idx, which, t, shade = fp.idx.take(hit), fp.which.take(hit), t.take(hit), shade.take(hit)
         z, color = self._scratch[scale]
         np.fmin.at(z, idx, t)
         won = t == z[idx]
@@ -180,17 +178,23 @@ class RgbdCamera:
         for r0, r1, c0, c1 in clusters:
             block = np.s_[r0 // scale : r1 // scale, c0 // scale : c1 // scale]
             rgb = cv2.subtract(cv2.add(color2[block], brighten[block]), darken[block])
-            self._paint((r0, r1, c0, c1), _upsample(z2[block], scale), _upsample(rgb, scale), layer)
+            depth = _upsample(self._to_z16(z2[block]), scale)
+            self._paint((r0, r1, c0, c1), _upsample(z2[block], scale), _upsample(rgb, scale), layer, depth)
         z[idx] = np.inf  # leave the scratch Z-buffer clear for the next frame
         return clusters
 
-    def _paint(self, rect: Rect, t: np.ndarray, rgb: np.ndarray, layer: _Layer) -> None:
-        """Writes hits nearer than the Z-buffer into it and their colour into the image."""
+    def _paint(
+        self, rect: Rect, t: np.ndarray, rgb: np.ndarray, layer: _Layer, depth: np.ndarray | None = None
+    ) -> None:
+        """Writes hits nearer than the Z-buffer into it and their colour (and Z16 `depth`, if given) into the
+        image."""
         r0, r1, c0, c1 = rect
         z = layer.z[r0:r1, c0:c1]
-        nearer = t < z  # nan (a miss) compares False
+        nearer = (t < z).view(np.uint8)  # nan (a miss) compares False
         np.fmin(z, t, out=z)
-        cv2.copyTo(rgb, nearer.view(np.uint8), layer.color[r0:r1, c0:c1])  # in place, much faster than np.copyto
+        cv2.copyTo(rgb, nearer, layer.color[r0:r1, c0:c1])  # in place, much faster than np.copyto
+        if depth is not None:
+            cv2.copyTo(depth, nearer, layer.depth[r0:r1, c0:c1])
 
     def _composite(self, rect: Rect, t: np.ndarray, shade: np.ndarray, rgb: np.ndarray, layer: _Layer) -> None:
         """Writes hits nearer than the Z-buffer into it and their shaded, noisy colour into the image."""
