@@ -24,7 +24,7 @@ def run_benchmark(simulated_s: float = 60.0, physics_hz: float = 100.0) -> dict:
         t += dt_ns
         for pair in ("left", "right"):
             m = session.world.masters[pair]
-            cmd = JointCommand(t_ns=t, pair=pair, role="slave", q=list(m.q), gripper_m=m.gripper_m)
+            cmd = JointCommand(t_ns=t, pair=pair, role="slave", q=m.q.tolist(), gripper_m=m.gripper_m)
             session.on_joint_command("slave", cmd)
         for _key, msg in session.step(t):
             counts[type(msg).__name__] = counts.get(type(msg).__name__, 0) + 1

@@ -380,7 +380,7 @@ class SimSession:
 
     def _rgbd(self, t_ns: int) -> Message:
         fixed, moving = self.trial.bodies() if self.trial is not None else ((), ())
-        color, depth = self.camera.render(self.world.state(fixed, moving))
+        color, depth = self.camera.render(self.world.state(fixed, moving), copy=False)  # encoded at once
         raw = self.plan.frames == "raw"
         return encode_rgbd(
             t_ns, self.camera.config.camera_id, color, depth, self.camera.depth_scale, self.camera.intrinsics,

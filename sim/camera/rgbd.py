@@ -100,13 +100,17 @@ class RgbdCamera:
             raise KeyError(f"no base pose for pair {pair!r}; the camera knows {sorted(self._base_poses)}")
         return invert_pose(self._base_poses[pair]) @ self.T_world_cam
 
-    def render(self, state: WorldState) -> tuple[np.ndarray, np.ndarray]:
-        """Colour (RGB uint8, H×W×3) and aligned depth (uint16 Z in depth_scale units, 0 = no data)."""
+    def render(self, state: WorldState, *, copy: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (RGB uint8, H×W×3) and aligned depth (uint16 Z in depth_scale units, 0 = no data).
+
+        With copy=False they are the camera's own buffers, read-only and valid until the next render: for a
+        caller that encodes the frame at once (a fresh 1.5 MB pair per frame costs more than casting the arms).
+        """
         frame = self._frame
         if self._last is not None and (self._last.table, self._last.fixed, self._last.moving) == (
             state.table, state.fixed, state.moving
         ):  # fmt: skip
-            return frame.color.copy(), frame.depth.copy()
+            return self._out(copy)
         fixed = self._fixed_layer(state)
         for r0, r1, c0, c1 in self._dirty:
             for mine, clean in ((frame.z, fixed.z), (frame.color, fixed.color), (frame.depth, fixed.depth)):
@@ -118,7 +122,15 @@ class RgbdCamera:
             frame.depth[r0:r1, c0:c1] = self._to_z16(frame.z[r0:r1, c0:c1])
         self._dirty = touched + drawn
         self._last = state
-        return frame.color.copy(), frame.depth.copy()
+        return self._out(copy)
+
+    def _out(self, copy: bool) -> tuple[np.ndarray, np.ndarray]:
+        color, depth = self._frame.color, self._frame.depth
+        if copy:
+            return color.copy(), depth.copy()
+        color, depth = color.view(), depth.view()
+        color.flags.writeable = depth.flags.writeable = False
+        return color, depth
 
     def _fixed_layer(self, state: WorldState) -> _Layer:
         key = (state.table, state.fixed)

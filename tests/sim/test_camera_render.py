@@ -281,3 +281,16 @@ def test_held_object_is_drawn_at_the_gripper(world, camera):
     _, depth = camera.render(world.state(fixed, moving))
     seen = localize(camera, depth, obj.top())
     assert seen[2] == pytest.approx(camera.T_world_cam[2, 3] - obj.top()[2], abs=0.002)
+
+
+def test_an_uncopied_render_is_the_same_frame_read_only(world):
+    camera = RgbdCamera(CAMERA, world.base_poses())
+    _, state = scene(world, 2, 4)
+    color, depth = camera.render(state)
+    shared_color, shared_depth = camera.render(state, copy=False)
+    np.testing.assert_array_equal(color, shared_color)
+    np.testing.assert_array_equal(depth, shared_depth)
+    assert not shared_color.flags.writeable and not shared_depth.flags.writeable
+    color[:] = 0  # a copy is the caller's own
+    np.testing.assert_array_equal(camera.render(state)[1], depth)
+    assert camera.render(state)[0].any()
