@@ -72,9 +72,9 @@ class RgbdCamera:
             for s in self._grids
             for n in (np.ascontiguousarray(self._noise[s // 2 :: s, s // 2 :: s]),)
         }
-        # per ray grid: Z-buffer (kept at inf between frames) and colour of the capsule pass
+        # per ray grid: Z-buffer (kept at inf between frames) and colour (RGBX) of the capsule pass
         self._scratch = {
-            s: (np.full(g.shape[1], np.inf, np.float32), np.zeros((g.shape[1], 3), np.uint8))
+            s: (np.full(g.shape[1], np.inf, np.float32), np.zeros((g.shape[1], 4), np.uint8))
             for s, (g, _) in self._grids.items()
         }
         self._table: tuple[TableTop, _Layer] | None = None
@@ -182,14 +182,16 @@ class RgbdCamera:
         np.fmin.at(z, idx, t)
         won = t == z[idx]
         lut = _shade_table(tuple(cap.rgb for cap in caps))
-        color[idx[won]] = lut[which[won] * 256 + np.rint(shade[won] * 255.0).astype(np.intp)]
-        z2, color2 = z.reshape(-1, width), color.reshape(-1, width, 3)
+        level = np.rint(shade[won] * 255.0).astype(np.intp)
+        color.view(np.uint32)[idx[won], 0] = lut.take(which[won] * 256 + level)  # a pixel's RGBX as one word
+        z2, color2 = z.reshape(-1, width), color.reshape(-1, width, 4)
         brighten, darken = self._noise_u8[scale]
         rects = [(r0 * scale, r1 * scale, c0 * scale, c1 * scale) for r0, r1, c0, c1 in filter(None, fp.rects)]
         clusters = _merge(rects)
         for r0, r1, c0, c1 in clusters:
             block = np.s_[r0 // scale : r1 // scale, c0 // scale : c1 // scale]
-            rgb = cv2.subtract(cv2.add(color2[block], brighten[block]), darken[block])
+            rgb = cv2.cvtColor(color2[block], cv2.COLOR_RGBA2RGB)
+            rgb = cv2.subtract(cv2.add(rgb, brighten[block]), darken[block])
             depth = _upsample(self._to_z16(z2[block]), scale)
             self._paint((r0, r1, c0, c1), _upsample(z2[block], scale), _upsample(rgb, scale), layer, depth)
         z[idx] = np.inf  # leave the scratch Z-buffer clear for the next frame
@@ -267,10 +269,12 @@ class RgbdCamera:
 
 @lru_cache(maxsize=64)
 def _shade_table(rgbs: tuple[RGB, ...]) -> np.ndarray:
-    """Each colour at every shade level (1/255 steps), flat: row k·256 + level, looked up rather than computed
-    per pixel."""
+    """Each colour at every shade level (1/255 steps) as RGBX words, flat: entry k·256 + level, looked up
+    rather than computed per pixel."""
     levels = np.arange(256, dtype=np.float32)[np.newaxis, :, np.newaxis] / 255.0
-    return np.rint(levels * np.array(rgbs, np.float32)[:, np.newaxis]).astype(np.uint8).reshape(-1, 3)
+    rgb = np.rint(levels * np.array(rgbs, np.float32)[:, np.newaxis]).astype(np.uint8)
+    rgbx = np.concatenate([rgb, np.zeros((*rgb.shape[:2], 1), np.uint8)], axis=2)
+    return np.ascontiguousarray(rgbx).view(np.uint32).reshape(-1)
 
 
 def _upsample(a: np.ndarray, scale: int) -> np.ndarray:
