@@ -353,9 +353,7 @@ class SimSession:
 
     def _signals(self, t_ns: int) -> list[Output]:
         site = self.plan.site
-        speed = (
-            float(np.linalg.norm(self.world.masters["left"].dq) + np.linalg.norm(self.world.masters["right"].dq)) / 2
-        )
+        speed = sum(math.sqrt(float(dq @ dq)) for dq in (self.world.masters[p].dq for p in ("left", "right"))) / 2
         self.drive = d = self.physio.step(1.0 / self.plan.signal_hz, self.state, self.fatigue.level, speed)
         out: list[Output] = []
         for side in SIDES:

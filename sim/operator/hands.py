@@ -151,7 +151,7 @@ class HandsPlanner:
             x, v, label = track.at(t_s)
             q[pair] = x[:6] + self._noise[pair].at(t_s)
             grip[pair] = float(x[6])
-            speed[pair] = float(np.linalg.norm(v[:6]))
+            speed[pair] = math.sqrt(float(v[:6] @ v[:6]))
             if t_s >= track.t_end_s:  # the plan is done: the hand rests, or holds where the plan left it
                 label = "rest" if track.segments[-1].label == "rest" else "hold"
             phase[pair] = label
