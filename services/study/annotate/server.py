@@ -9,46 +9,36 @@ page's host (a web page elsewhere cannot answer for the participant).
 
 from __future__ import annotations
 
-import json
 import logging
 import re
 import threading
 from http import HTTPStatus
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import urlsplit
 
+from common import localweb
 from common.labels import AFFECT_STATES, CATEGORY_OF
+from common.localweb import TEXT, LocalPageHandler
 from services.study.annotate.clips import Clips
 from services.study.annotate.session import Review, SessionError
 
 log = logging.getLogger("asa.annotate.http")
 
 STATIC_DIR = Path(__file__).with_name("static")
-CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8", ".css": "text/css"}
 PAGE = "annotate.html"
-MAX_BODY = 4096
 _CLIP = re.compile(r"/api/clip/(\d+)\Z")
 _FRAME = re.compile(r"/frame/(\d+)\.jpg\Z")
 
 
 def load_assets(directory: Path = STATIC_DIR) -> dict[str, tuple[bytes, str]]:
-    """Every servable file by name, read once: only these names are answered."""
-    assets = {
-        p.name: (p.read_bytes(), CONTENT_TYPES[p.suffix]) for p in directory.iterdir() if p.suffix in CONTENT_TYPES
-    }
-    if PAGE not in assets:
-        raise FileNotFoundError(f"the review page {PAGE} is missing from {directory}")
-    return assets
+    return localweb.load_assets(directory, [PAGE], "review")
 
 
-class _Handler(BaseHTTPRequestHandler):
-    protocol_version = "HTTP/1.1"
-    timeout = 15.0
+class _Handler(LocalPageHandler):
     server: ReviewServer
-
-    def log_message(self, format: str, *args: object) -> None:  # the base class's signature
-        log.debug("%s " + format, self.address_string(), *args)
+    log = log
+    what = "this review page"
 
     def do_GET(self) -> None:
         path = urlsplit(self.path).path
@@ -59,27 +49,29 @@ class _Handler(BaseHTTPRequestHandler):
         elif path.startswith("/static/"):
             self._asset(path.removeprefix("/static/"))
         elif path == "/api/review":
-            self._json(HTTPStatus.OK, srv.summary())
+            self.send_json(HTTPStatus.OK, srv.summary())
         elif clip and int(clip[1]) < len(srv.clips.clips):
-            self._json(HTTPStatus.OK, {**srv.clips.clips[int(clip[1])], "answer": srv.review.answers.get(int(clip[1]))})
+            self.send_json(
+                HTTPStatus.OK, {**srv.clips.clips[int(clip[1])], "answer": srv.review.answers.get(int(clip[1]))}
+            )
         elif frame and int(frame[1]) < len(srv.clips.frames):
-            self._send(HTTPStatus.OK, srv.clips.frames[int(frame[1])], "image/jpeg", cache=True)
+            self.send_body(
+                HTTPStatus.OK, srv.clips.frames[int(frame[1])], "image/jpeg", {"Cache-Control": "max-age=3600"}
+            )
         else:
-            self._send(HTTPStatus.NOT_FOUND, f"no such page: {path}\n".encode(), "text/plain; charset=utf-8")
+            self.send_body(HTTPStatus.NOT_FOUND, f"no such page: {path}\n".encode(), TEXT)
 
     def do_POST(self) -> None:
         path = urlsplit(self.path).path
         if path not in ("/api/answer", "/api/finish"):
-            self._send(HTTPStatus.NOT_FOUND, b"no such endpoint\n", "text/plain; charset=utf-8")
+            self.send_body(HTTPStatus.NOT_FOUND, b"no such endpoint\n", TEXT)
             return
-        refusal = self._refusal()
-        if refusal is not None:
-            self._json(HTTPStatus.FORBIDDEN if "origin" in refusal else HTTPStatus.BAD_REQUEST, {"error": refusal})
+        if self.refused_post():
             return
         try:
-            body = json.loads(self.rfile.read(int(self.headers.get("Content-Length") or 0)) or b"{}")
+            body = self.read_json()
             if path == "/api/finish":
-                self._json(HTTPStatus.OK, self.server.summary())
+                self.send_json(HTTPStatus.OK, self.server.summary())
                 self.server.finished.set()
                 return
             index, state = body.get("index"), body.get("state")
@@ -87,39 +79,12 @@ class _Handler(BaseHTTPRequestHandler):
                 raise SessionError("an answer is {'index': <flag number>, 'state': <state name>}")
             self.server.answer(index, state)
         except (ValueError, AttributeError) as exc:
-            self._json(HTTPStatus.BAD_REQUEST, {"error": str(exc)})
+            self.send_json(HTTPStatus.BAD_REQUEST, {"error": str(exc)})
             return
-        self._json(HTTPStatus.OK, self.server.summary())
-
-    def _refusal(self) -> str | None:
-        if self.headers.get_content_type() != "application/json":
-            return "posts must be application/json"
-        length = int(self.headers.get("Content-Length") or 0)
-        if length > MAX_BODY:
-            return f"request body is {length} bytes (limit {MAX_BODY})"
-        origin = self.headers.get("Origin")
-        if origin and urlsplit(origin).netloc != self.headers.get("Host", ""):
-            return f"origin {origin!r} is not this review page"
-        return None
+        self.send_json(HTTPStatus.OK, self.server.summary())
 
     def _asset(self, name: str) -> None:
-        asset = self.server.assets.get(name)
-        if asset is None:
-            self._send(HTTPStatus.NOT_FOUND, f"no such asset: {name}\n".encode(), "text/plain; charset=utf-8")
-            return
-        self._send(HTTPStatus.OK, *asset)
-
-    def _send(self, status: HTTPStatus, body: bytes, ctype: str, cache: bool = False) -> None:
-        self.send_response(status)
-        self.send_header("Content-Type", ctype)
-        self.send_header("Content-Length", str(len(body)))
-        self.send_header("Cache-Control", "max-age=3600" if cache else "no-store")
-        self.end_headers()
-        if body and self.command != "HEAD":
-            self.wfile.write(body)
-
-    def _json(self, status: HTTPStatus, obj: object) -> None:
-        self._send(status, json.dumps(obj).encode(), "application/json")
+        self.send_asset(self.server.assets, name)
 
 
 class ReviewServer(ThreadingHTTPServer):
