@@ -112,12 +112,12 @@ class ColorDetector(Detector):
     ) -> Detection:
         """One component of `labels`, the labelling of a crop at `crop.origin` in the frame."""
         (ox, oy), (rows, cols) = crop.origin, crop.shape
-        cx, cy, w, h, area = (int(v) for v in stat[:5])
-        x, y = cx + ox, cy + oy
+        x_in, y_in, w, h, area = (int(v) for v in stat[:5])  # x_in, y_in: in the crop
+        x, y = x_in + ox, y_in + oy
         mask = None
         if self.config.masks:
             mask = np.zeros(crop.shape, dtype=bool)
-            mask[y : y + h, x : x + w] = labels[cy : cy + h, cx : cx + w] == label
+            mask[y : y + h, x : x + w] = labels[y_in : y_in + h, x_in : x_in + w] == label
         truncated = x == 0 or y == 0 or x + w == cols or y + h == rows
         # the centroid is (pixel-coordinate sum) / area: recover the crop's integer sums, shift them to the
         # frame and divide again, so that the centre is exactly what a full-frame labelling gives
