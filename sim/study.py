@@ -13,7 +13,9 @@ import argparse
 import json
 import multiprocessing
 import shutil
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +28,7 @@ from common.messages import (
     AffectEstimate,
     AssistEvent,
     FaceToken,
+    Message,
     MotionFeatureVector,
     OperatorBaseline,
     PhysioFeatureVector,
@@ -59,9 +62,11 @@ class ParticipantRun:
     current: tuple[int, int] | None = None
     t0_ns: int = 0
     last_progress: float = 0.0
-    _physio: PhysioFeatureVector | None = None
-    _motion: dict[str, MotionFeatureVector] = field(default_factory=dict)
-    _face: FaceToken | None = None
+    # the feature messages by their t_ns (the estimate's), and the estimates still waiting for theirs: on a
+    # live bus each key has its own delivery thread, so a window is built when the next estimate arrives
+    _features: dict[int, dict[str, object]] = field(default_factory=dict)
+    _pending: list[tuple[int, int, float, int]] = field(default_factory=list)  # (task, trial, t_s, t_ns)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
     assists: dict[int, int] = field(default_factory=dict)  # task → assist episodes completed
     surveys: list[dict] = field(default_factory=list)
     baseline: BaselineRecording | None = None
@@ -71,6 +76,8 @@ class ParticipantRun:
     backbone: str = ""
 
 
+FEATURE_HORIZON = 64  # estimates' worth of feature messages kept while their estimate is awaited
+PENDING_ESTIMATES = 2  # a window is built two estimates later (200 ms at 10 Hz): its features are in by then
 # the per-window arrays of windows.npz (the last three of WINDOW_ARRAYS describe the features)
 _WINDOW_KEYS = WINDOW_ARRAYS[:-3]
 
@@ -88,6 +95,7 @@ def collect(run: ParticipantRun, bus: Bus, site: str) -> None:
         elif run.current is not None:
             run.last_progress = ev.progress
             if ev.kind in ("end", "stop", "exit"):
+                flush_windows(run)
                 run.trials.append(
                     {"participant": run.participant, "group": run.group, "task": ev.task, "trial": ev.trial,
                      "duration_s": (ev.t_ns - run.t0_ns) / 1e9, "completion": ev.progress}
@@ -111,6 +119,10 @@ def collect(run: ParticipantRun, bus: Bus, site: str) -> None:
             return
         task, trial = run.current
         t_s = (e.t_ns - run.t0_ns) / 1e9
+        with run._lock:
+            run._pending.append((task, trial, t_s, e.t_ns))
+            while len(run._pending) > PENDING_ESTIMATES:
+                _window(run, *run._pending.pop(0))
         run.predictions.append(
             {
                 "participant": run.participant,
@@ -122,7 +134,6 @@ def collect(run: ParticipantRun, bus: Bus, site: str) -> None:
                 "r": e.r_categories,
             }
         )
-        _window(run, task, trial, t_s, e.t_ns)
 
     def on_assist(_k: str, ev: AssistEvent) -> None:
         if ev.state == "completed" and run.current is not None:
@@ -132,29 +143,41 @@ def collect(run: ParticipantRun, bus: Bus, site: str) -> None:
     bus.subscribe(keys.assist_episode(site, "*"), AssistEvent, on_assist, mode=Mode.FIFO, capacity=256)
     bus.subscribe(keys.annotations(site), SelfAnnotation, on_annotation, mode=Mode.FIFO, capacity=1024)
     bus.subscribe(keys.affect(site, "*"), AffectEstimate, on_estimate, mode=Mode.FIFO, capacity=1024)
-    bus.subscribe(
-        keys.physio_features(site, "*"), PhysioFeatureVector, lambda k, m: setattr(run, "_physio", m), capacity=4
-    )
-    bus.subscribe(keys.face_token(site, "*"), FaceToken, lambda k, m: setattr(run, "_face", m), capacity=4)
-    bus.subscribe(
-        keys.motion_features(site, "*", "*"),
-        MotionFeatureVector,
-        lambda k, m: run._motion.__setitem__(m.side, m),
-        capacity=8,
-    )
+
+    def feature(name: str) -> Callable[[str, Message], None]:
+        def keep(_k: str, m: Message) -> None:
+            slot = name if name != "motion" else m.side  # type: ignore[attr-defined]
+            with run._lock:
+                run._features.setdefault(m.t_ns, {})[slot] = m
+                while len(run._features) > FEATURE_HORIZON:
+                    del run._features[min(run._features)]
+
+        return keep
+
+    bus.subscribe(keys.physio_features(site, "*"), PhysioFeatureVector, feature("physio"), mode=Mode.FIFO, capacity=64)
+    bus.subscribe(keys.face_token(site, "*"), FaceToken, feature("face"), mode=Mode.FIFO, capacity=64)
+    bus.subscribe(keys.motion_features(site, "*", "*"), MotionFeatureVector, feature("motion"), mode=Mode.FIFO,
+                  capacity=128)  # fmt: skip
+
+
+def flush_windows(run: ParticipantRun) -> None:
+    """Builds the windows of the estimates still waiting (a trial's end, the end of a run)."""
+    with run._lock:
+        while run._pending:
+            _window(run, *run._pending.pop(0))
 
 
 def _window(run: ParticipantRun, task: int, trial: int, t_s: float, t_ns: int) -> None:
     """The estimator's inputs at this estimate (its feature messages share the estimate's t_ns)."""
     w = run.windows
-    physio = run._physio if run._physio is not None and run._physio.t_ns == t_ns else None
-    face = run._face if run._face is not None and run._face.t_ns == t_ns else None
+    got = run._features.pop(t_ns, {})
+    physio, face = got.get("physio"), got.get("face")
     if physio is not None:
         run.physio_names = physio.names
     motion_rows, motion_masks = [], []
     for side in ("left", "right"):
-        m = run._motion.get(side)
-        if m is not None and m.t_ns == t_ns:
+        m = got.get(side)
+        if m is not None:
             run.motion_names = m.names
             motion_rows.append(m.values)
             motion_masks.append(m.mask)
@@ -194,6 +217,7 @@ class ParticipantSim:
 
     def finish(self) -> ParticipantRun:
         """Episodes and the questionnaire, then the stack stops."""
+        flush_windows(self.run)
         coordinator = self.stack.services["coordinator"].service
         self.run.episodes = dict(coordinator.health_extra()) if hasattr(coordinator, "health_extra") else {}
         self.run.surveys = _surveys(self.run, self.stack.sim.session.traits, self.seed, self.tasks)

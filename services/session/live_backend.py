@@ -22,7 +22,7 @@ from common.messages import OperatorBaseline, TaskEvent
 from common.time import wall_ns
 from services.session.baseline import SETTLE_S, BaselineRecording, send_baseline
 from services.session.checks import CheckResult, SensorChecks
-from sim.study import ParticipantRun, collect
+from sim.study import ParticipantRun, collect, flush_windows
 
 CHECK_S = 5.0
 
@@ -33,6 +33,7 @@ class LiveBackend:
     def __init__(self, bus: Bus, site: str, participant: str, group: str, recordings: Path, say, ask) -> None:
         self.bus, self.site, self.participant, self.group = bus, site, participant, group
         self.recordings, self.say, self.ask = recordings, say, ask
+        self.run: ParticipantRun | None = None
 
     def checks_and_baseline(self, baseline_s: float) -> tuple[list[CheckResult], OperatorBaseline]:
         checks = SensorChecks(self.bus, self.site, self.participant)
@@ -61,7 +62,7 @@ class LiveBackend:
         return t
 
     def trials(self, task: int, trials: int, estimator: tuple[str, ...], training: bool = False) -> ParticipantRun:
-        run = ParticipantRun(self.participant, self.group)
+        self.run = run = ParticipantRun(self.participant, self.group)  # what the trials collect, as they run
         collect(run, self.bus, self.site)
         for trial in range(1, trials + 1):
             self.ask(f"  task {task}, trial {trial}{' (training)' if training else ''}: Enter to start ")
@@ -73,6 +74,8 @@ class LiveBackend:
             done = self.ask("  completion 0–100 % [100]: ").strip() or "100"
             progress = min(100.0, max(0.0, float(done))) / 100.0
             self._event("end", task, trial, success=answer != "f", progress=progress)
+        time.sleep(0.5)  # the end event and the last estimates come back over the bus
+        flush_windows(run)
         return run
 
     def annotations(self, task: int, ran: dict) -> list[dict]:

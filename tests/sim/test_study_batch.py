@@ -1,0 +1,35 @@
+"""`asa sim study` end to end: two participants in parallel, their baselines and questionnaires, resumable,
+and the analysis reads what it wrote."""
+
+import argparse
+import json
+
+from services.cli import main as asa
+from services.session.survey import QUESTIONNAIRE
+from services.study.dataset import load_dataset
+from sim import study
+
+
+def _args(out, **kw):
+    base = dict(participants=2, seed=3, out=out, tasks="1", trials=1, jobs=2, baseline_s=15.0, traits=None)
+    return argparse.Namespace(**(base | kw))
+
+
+def test_a_two_participant_batch_study_writes_the_dataset_and_resumes(tmp_path, capsys):
+    out = tmp_path / "study"
+    assert study.run(_args(out)) == 0
+    ds = load_dataset(out)
+    assert ds.participants.participant.tolist() == ["P01", "P02"] and ds.participants.group.tolist() == ["A", "B"]
+    assert len(ds.trials) == 2 and len(ds.annotations) > 5 and len(ds.predictions) > 100
+    assert len(ds.surveys) == 2 * len(QUESTIONNAIRE)
+    assert sorted(p.name for p in (out / "baselines").glob("*.json")) == ["P01.json", "P02.json"]
+    summary = json.loads((out / "study.json").read_text())
+    assert summary["participants"] == 2 and summary["windows"] > 100
+
+    capsys.readouterr()
+    assert study.run(_args(out)) == 0  # everything is there: nothing runs again
+    assert "2 participants, 0 to run" in capsys.readouterr().out
+
+    assert asa(["analyze", "report", str(out), "--out", str(tmp_path / "analysis")]) == 0
+    report = json.loads((tmp_path / "analysis" / "surveys.json").read_text())
+    assert set(report["groups"]) == {"A", "B"}
