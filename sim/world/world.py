@@ -77,6 +77,9 @@ class World:
         self.t_ns = 0  # sim time as integer ns, so that many small steps add up exactly
         names = self.kinematics.link_names
         self._frame = {name: names.index(name) for name in ("link2", "link3", "link4", "link6", "tcp")}
+        # the link shapes' end points: (frame row, homogeneous offset) per end, from then to
+        self._link_frames = [self._frame[f] for f_a, _, f_b, _, _ in _LINKS for f in (f_a, f_b)]
+        self._link_offsets = [(*off, 1.0) for _, off_a, _, off_b, _ in _LINKS for off in (off_a, off_b)]
         self._poses: dict[Pair, tuple[int, np.ndarray]] = {}
         self._tcp: dict[Pair, tuple[int, np.ndarray]] = {}
         self._bodies: dict[Pair, tuple[tuple[int, float], tuple[Body, ...]]] = {}
@@ -157,17 +160,22 @@ class World:
     def _shapes(self, pair: Pair, opening_m: float) -> tuple[Body, ...]:
         poses = self._link_poses(pair)
         base = self._T_world_base[pair][:3, 3]
-        bodies: list[Body] = [Cylinder(_vec(base), BASE_RADIUS_M, BASE_HEIGHT_M, ARM_RGB)]
-        for f_from, off_from, f_to, off_to, radius in _LINKS:
-            a = apply_pose(poses[self._frame[f_from]], off_from)
-            b = apply_pose(poses[self._frame[f_to]], off_to)
-            bodies.append(Capsule(_vec(a), _vec(b), radius, ARM_RGB))
-        tcp = poses[self._frame["tcp"]]
         y = opening_m / 2.0 + FINGER_RADIUS_M
-        for side in (1.0, -1.0):
-            tip = apply_pose(tcp, (0.0, side * y, -FINGER_RADIUS_M))
-            root = apply_pose(tcp, (0.0, side * y, -FINGER_LENGTH_M + FINGER_RADIUS_M))
-            bodies.append(Capsule(_vec(root), _vec(tip), FINGER_RADIUS_M, FINGER_RGB))
+        tcp = self._frame["tcp"]
+        frames = [*self._link_frames, tcp, tcp, tcp, tcp]
+        offsets = [
+            *self._link_offsets,
+            *((0.0, side * y, -FINGER_LENGTH_M + FINGER_RADIUS_M, 1.0) for side in (1.0, -1.0)),
+            *((0.0, side * y, -FINGER_RADIUS_M, 1.0) for side in (1.0, -1.0)),
+        ]
+        # every shape's end points in the world frame in one product: pose · (offset, 1)
+        ends = np.einsum("nij,nj->ni", poses[frames, :3], np.array(offsets)).tolist()
+        bodies: list[Body] = [Cylinder(_vec(base), BASE_RADIUS_M, BASE_HEIGHT_M, ARM_RGB)]
+        for k, (*_, radius) in enumerate(_LINKS):
+            bodies.append(Capsule(tuple(ends[2 * k]), tuple(ends[2 * k + 1]), radius, ARM_RGB))  # type: ignore[arg-type]
+        n = 2 * len(_LINKS)
+        for root, tip in ((ends[n], ends[n + 2]), (ends[n + 1], ends[n + 3])):
+            bodies.append(Capsule(tuple(root), tuple(tip), FINGER_RADIUS_M, FINGER_RGB))  # type: ignore[arg-type]
         return tuple(bodies)
 
 
