@@ -1,10 +1,10 @@
-"""The overhead RGB-D camera: exact per-pixel ray casting of the world's shapes into colour and Z16 depth.
+"""The overhead RGB-D camera: per-pixel ray casting of the world's shapes into colour and Z16 depth.
 
 The table and the fixed bodies are drawn once into a cached layer (colour, float Z, Z16). Each frame starts
 from it and casts only the moving bodies, each within the pixel rectangle its bounding box projects to,
-against a float Z-buffer; moving capsules (arm links) go in one batched pass over their footprints at reduced
-resolution. Depth
-is exact up to its 1 mm quantization, so deprojecting a pixel with its depth gives the point its ray hit.
+against a float Z-buffer. Depth is exact up to its 1 mm quantization there, so deprojecting a pixel with its
+depth gives the point its ray hit. Moving capsules (arm links, fingers) are rasterised instead
+(sim/camera/raster.py): outlines as drawn, depth a ramp along the axis within a few mm of the surface.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from common.messages import CameraIntrinsics
+from sim.camera import raster
 from sim.camera.capsules import cast_capsules, footprints
 from sim.camera.config import CameraConfig
 from sim.camera.raycast import Light, Rays, cast
@@ -63,20 +64,25 @@ class RgbdCamera:
         light = np.asarray(sh.light, dtype=float) / np.linalg.norm(sh.light)
         self._light = Light((float(light[0]), float(light[1]), float(light[2])), sh.ambient, sh.diffuse)
         self._centre = (float(self.T_world_cam[0, 3]), float(self.T_world_cam[1, 3]), float(self.T_world_cam[2, 3]))
-        self._grids = {s: self._ray_grid(s) for s in {1, sh.capsule_downsample}}
+        self._grids = {1: self._ray_grid(1)}
         noise = np.random.default_rng(sh.seed).normal(0.0, sh.noise_rgb, (config.height, config.width, 3))
         self._noise = np.clip(np.rint(noise), -127, 127).astype(np.float32)
-        # the noise of the capsule pass, per ray grid, split into what it adds and what it takes (uint8)
-        self._noise_u8 = {
-            s: (np.maximum(n, 0).astype(np.uint8), np.maximum(-n, 0).astype(np.uint8))
-            for s in self._grids
-            for n in (np.ascontiguousarray(self._noise[s // 2 :: s, s // 2 :: s]),)
-        }
-        # per ray grid: Z-buffer (kept at inf between frames) and colour (RGBX) of the capsule pass
-        self._scratch = {
-            s: (np.full(g.shape[1], np.inf, np.float32), np.zeros((g.shape[1], 4), np.uint8))
-            for s, (g, _) in self._grids.items()
-        }
+        # the noise of the capsule pass split into what it adds and what it takes (uint8)
+        self._noise_u8 = (np.maximum(self._noise, 0).astype(np.uint8), np.maximum(-self._noise, 0).astype(np.uint8))
+        # the capsule pass: Z-buffer (kept at inf between frames) and colour (RGBX) of its ray grid
+        self._scratch = (
+            np.full(config.height * config.width, np.inf, np.float32),
+            np.zeros((config.height * config.width, 4), np.uint8),
+        )
+        # the raster pass at 1/capsule_downsample: its Z-buffer (inf between frames), capsule ids (0 between
+        # frames), an outline mask, constant id images, and its share of the colour noise (one per block)
+        ds = sh.capsule_downsample
+        low = (config.height // ds, config.width // ds)
+        self._low_z = np.full(low, np.inf, np.float32)
+        self._ids = np.zeros(low, np.uint8)
+        self._mask = np.zeros(low, np.uint8)
+        self._labels: list[np.ndarray] = []
+        self._low_noise = tuple(np.ascontiguousarray(n[ds // 2 :: ds, ds // 2 :: ds]) for n in self._noise_u8)
         self._table: tuple[TableTop, _Layer] | None = None
         self._fixed: tuple[tuple[TableTop, tuple[Body, ...]], _Layer] | None = None
         # the last frame, reused: each frame restores what the last one drew over (`_dirty`) from the fixed layer
@@ -116,7 +122,7 @@ class RgbdCamera:
             for mine, clean in ((frame.z, fixed.z), (frame.color, fixed.color), (frame.depth, fixed.depth)):
                 mine[r0:r1, c0:c1] = clean[r0:r1, c0:c1]
         caps = [b for b in state.moving if isinstance(b, Capsule)]
-        touched = self._draw_capsules(caps, frame, self.config.shading.capsule_downsample)
+        touched = self._raster_capsules(caps, frame)
         drawn = [rect for b in state.moving if not isinstance(b, Capsule) and (rect := self._draw(b, frame))]
         for r0, r1, c0, c1 in drawn:
             frame.depth[r0:r1, c0:c1] = self._to_z16(frame.z[r0:r1, c0:c1])
@@ -141,7 +147,7 @@ class RgbdCamera:
         for body in state.fixed:
             if not isinstance(body, Capsule):
                 self._draw(body, layer)
-        self._draw_capsules([b for b in state.fixed if isinstance(b, Capsule)], layer, 1)
+        self._draw_capsules([b for b in state.fixed if isinstance(b, Capsule)], layer)
         layer.depth = self._to_z16(layer.z)
         self._fixed = (key, layer)
         self._frame.color[:], self._frame.z[:], self._frame.depth[:] = layer.color, layer.z, layer.depth
@@ -167,35 +173,59 @@ class RgbdCamera:
             self._composite(rect, t, shade, np.float32(body.rgb), layer)
         return rect
 
-    def _draw_capsules(self, caps: Sequence[Capsule], layer: _Layer, scale: int) -> list[Rect]:
-        """Casts capsules on the 1/scale ray grid over their footprints, resolves their overlaps and shades
-        them there, then draws them into `layer` (colour, Z and Z16) in scale×scale blocks."""
+    def _draw_capsules(self, caps: Sequence[Capsule], layer: _Layer) -> None:
+        """Ray-casts capsules (fixed ones: drawn once) over their footprints, resolves their overlaps and
+        shades them there, then draws them into `layer`'s colour and Z."""
         if not caps:
-            return []
+            return
         c = self.config
-        grid, width = self._grids[scale]
-        fp = footprints(caps, self._T_cam_world, (c.fx, c.fy, c.ppx, c.ppy), scale, (c.height // scale, width))
+        grid, width = self._grids[1]
+        fp = footprints(caps, self._T_cam_world, (c.fx, c.fy, c.ppx, c.ppy), 1, (c.height, width))
         t, shade = cast_capsules(caps, fp, grid, self._centre, self._light)
         hit = np.flatnonzero(t < np.inf)  # nan (a miss) compares False
         idx, which, t, shade = fp.idx.take(hit), fp.which.take(hit), t.take(hit), shade.take(hit)
-        z, color = self._scratch[scale]
+        z, color = self._scratch
         np.fmin.at(z, idx, t)
         won = t == z[idx]
         lut = _shade_table(tuple(cap.rgb for cap in caps))
         level = np.rint(shade[won] * 255.0).astype(np.intp)
         color.view(np.uint32)[idx[won], 0] = lut.take(which[won] * 256 + level)  # a pixel's RGBX as one word
         z2, color2 = z.reshape(-1, width), color.reshape(-1, width, 4)
-        brighten, darken = self._noise_u8[scale]
-        rects = [(r0 * scale, r1 * scale, c0 * scale, c1 * scale) for r0, r1, c0, c1 in filter(None, fp.rects)]
-        clusters = _merge(rects)
-        for r0, r1, c0, c1 in clusters:
-            block = np.s_[r0 // scale : r1 // scale, c0 // scale : c1 // scale]
+        brighten, darken = self._noise_u8
+        for r0, r1, c0, c1 in _merge(list(filter(None, fp.rects))):
+            block = np.s_[r0:r1, c0:c1]
             rgb = cv2.cvtColor(color2[block], cv2.COLOR_RGBA2RGB)
             rgb = cv2.subtract(cv2.add(rgb, brighten[block]), darken[block])
-            depth = _upsample(self._to_z16(z2[block]), scale)
-            self._paint((r0, r1, c0, c1), _upsample(z2[block], scale), _upsample(rgb, scale), layer, depth)
+            self._paint((r0, r1, c0, c1), z2[block], rgb, layer)
         z[idx] = np.inf  # leave the scratch Z-buffer clear for the next frame
-        return clusters
+
+    def _raster_capsules(self, caps: Sequence[Capsule], layer: _Layer) -> list[Rect]:
+        """Rasterises moving capsules at 1/capsule_downsample resolution (resolving their overlaps there) and
+        paints them into `layer` (colour, Z and Z16) in blocks against its Z-buffer; the rectangles painted."""
+        c, ds = self.config, self.config.shading.capsule_downsample
+        centre = (ds - 1) / 2.0  # a block's centre in full-resolution pixels, from its first pixel
+        intrinsics = (c.fx / ds, c.fy / ds, (c.ppx - centre) / ds, (c.ppy - centre) / ds)
+        size = self._low_z.shape
+        outlines = [raster.outline(cap, self._T_cam_world, intrinsics, size, self._light) for cap in caps]
+        while len(self._labels) < len(caps):
+            self._labels.append(np.full(size, len(self._labels) + 1, np.uint8))
+        for k, o in enumerate(outlines):
+            if o is not None:
+                raster.draw(o, self._low_z, self._ids, self._labels[k], self._mask)
+        words = raster.palette(caps, outlines)
+        brighten, darken = self._low_noise
+        clusters = _merge([o.rect for o in outlines if o is not None])
+        for r0, r1, c0, c1 in clusters:
+            block = np.s_[r0:r1, c0:c1]
+            ids, z = self._ids[block], self._low_z[block]
+            rgb = cv2.cvtColor(words.take(ids).view(np.uint8).reshape(*ids.shape, 4), cv2.COLOR_RGBA2RGB)
+            rgb = cv2.subtract(cv2.add(rgb, brighten[block]), darken[block])
+            rect = (r0 * ds, r1 * ds, c0 * ds, c1 * ds)
+            depth = _upsample(self._to_z16(z), ds)
+            self._paint(rect, _upsample(z, ds), _upsample(rgb, ds), layer, depth)
+            ids.fill(0)
+            z.fill(np.inf)
+        return [(r0 * ds, r1 * ds, c0 * ds, c1 * ds) for r0, r1, c0, c1 in clusters]
 
     def _paint(
         self, rect: Rect, t: np.ndarray, rgb: np.ndarray, layer: _Layer, depth: np.ndarray | None = None

@@ -255,7 +255,7 @@ def test_capsule_footprints_hold_every_pixel_that_sees_the_capsule_and_few_other
         Capsule((0.02, 0.35, 0.40), (0.40, 0.34, 0.40), 0.032, (62, 63, 67)),  # level, near the image's edge
         Capsule((0.20, -0.10, 0.10), (0.20, -0.10, 0.10), 0.007, (112, 114, 118)),  # a sphere
     ]
-    grid, width = camera._grids[scale]
+    grid, width = camera._ray_grid(scale)
     c = camera.config
     fp = footprints(caps, camera._T_cam_world, (c.fx, c.fy, c.ppx, c.ppy), scale, (c.height // scale, width))
     for k, cap in enumerate(caps):
@@ -294,3 +294,41 @@ def test_an_uncopied_render_is_the_same_frame_read_only(world):
     color[:] = 0  # a copy is the caller's own
     np.testing.assert_array_equal(camera.render(state)[1], depth)
     assert camera.render(state)[0].any()
+
+
+def test_arm_links_are_drawn_along_their_axes_within_12_mm_of_their_surface(world, camera):
+    """The arms are rasterised in 2×2 blocks: every link's projected axis lands on arm pixels, whose depth is
+    within 12 mm of the exact ray cast there (where links overlap, at most a link radius in front of it)."""
+    world = World(load_world_config(), world.kinematics)
+    trial, _ = scene(world, 1, 2)
+    grid, width = camera._grids[1]
+    checked = 0
+    targets = ((0.2, 0.0, 0.1), (0.3, -0.1, 0.05), (0.22, 0.08, 0.06), (0.26, 0.04, 0.04))  # base frame
+    for k in range(4):
+        for pair, target in (("left", targets[k]), ("right", targets[-1 - k])):
+            q = world.kinematics.ik_top_down(np.array(target), np.zeros(6))
+            assert q is not None, f"no IK for {target}"
+            world.slaves[pair].command(q)
+        for _ in range(200):
+            world.step(0.01)
+        state = world.state(*trial.bodies())
+        color, depth = camera.render(state)
+        caps = [b for b in state.moving if isinstance(b, Capsule)]
+        for cap in caps:
+            for s in (0.25, 0.5, 0.75):
+                u, v = (round(float(c)) for c in pixel_of(camera, np.add(cap.a, s * np.subtract(cap.b, cap.a))))
+                if not (0 <= u < CAMERA.width and 0 <= v < CAMERA.height):
+                    continue  # the upper arms rise from just below the image
+                ray = rect_pixels((v, v + 1, u, u + 1), width)
+                hits = [float(cast_capsules([c], ray, grid, camera._centre, camera._light)[0][0]) for c in caps]
+                exact = np.nanmin(hits)  # nan: that capsule missed
+                seen = depth[v, u] * camera.depth_scale
+                if sum(np.isfinite(hits)) == 1:
+                    assert seen == pytest.approx(exact, abs=0.012), f"pixel {(u, v)}"
+                else:  # links overlap (joints, wrist over housing): a flat ramp may be up to a radius in front
+                    assert exact - max(c.radius for c in caps) <= seen <= exact + 0.01, f"pixel {(u, v)}"
+                rgb = color[v, u].astype(int)
+                background = camera._fixed[1].color[v, u].astype(int)  # the frame without the moving bodies
+                assert rgb.max() - rgb.min() <= 20 and (rgb != background).any(), f"pixel {(u, v)}: {rgb}, no arm"
+                checked += 1
+    assert checked > 4 * 12 * 3 * 0.8
