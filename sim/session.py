@@ -118,6 +118,11 @@ class SimSession:
         self._cued: set[str] = set()
         self._seq = 0
         self.annotations: list[SelfAnnotation] = []
+        self._arm_links = [
+            (pair, role, arm, keys.sim_arm_joints(plan.site, pair, role))
+            for pair in PAIRS
+            for role, arm in (("master", self.world.masters[pair]), ("slave", self.world.slaves[pair]))
+        ]
 
     # inputs
     def on_joint_command(self, role: str, cmd: JointCommand) -> None:
@@ -331,9 +336,8 @@ class SimSession:
         site = self.plan.site
         out: list[Output] = []
         if self._due("arm", self.plan.arm_state_hz, t_ns):
-            for pair in PAIRS:
-                for role, arm in (("master", self.world.masters[pair]), ("slave", self.world.slaves[pair])):
-                    out.append((keys.sim_arm_joints(site, pair, role), arm.reading().as_arm_state(t_ns, pair, role)))
+            for pair, role, arm, key in self._arm_links:
+                out.append((key, arm.reading().as_arm_state(t_ns, pair, role)))
         if self._due("signal", self.plan.signal_hz, t_ns):
             out += self._signals(t_ns)
         if self._due("hr", 1.0, t_ns) and self.drive is not None:

@@ -50,8 +50,8 @@ class ArmReading:
 
 def _servo_errors(servo: JointServo, bound: float) -> list[str]:
     errors = []
-    e = np.abs(servo.tracking_error)
-    worst = int(e.argmax())
+    e = [abs(v) for v in servo.tracking_error.tolist()]
+    worst = max(range(len(e)), key=e.__getitem__)  # the first of the largest, as argmax
     if e[worst] > bound:
         errors.append(f"tracking: j{worst + 1} is {e[worst]:.2f} rad from its target (bound {bound:.2f} rad)")
     for j in servo.clamped:
