@@ -6,18 +6,36 @@ EmoWear pretraining and the face heads on DAiSEE labels.
 argument parsers.
 """
 
-from services.estimator.training.dataset import FusionDataset
-from services.estimator.training.emowear import (
-    EmoWearWindows,
-    PhysioPretraining,
-    load_emowear_csv,
-    pretrain_physio_encoder,
-)
-from services.estimator.training.export import export_onnx
-from services.estimator.training.face_heads import FaceClip, load_daisee_labels, load_face_clips, train_face_heads
-from services.estimator.training.study import load_study
-from services.estimator.training.synthetic import synthetic_dataset, synthetic_emowear
-from services.estimator.training.train import TrainConfig, TrainedModel, train_fusion
+import importlib
+
+# name → its module: loaded on first use, so the torch-free parts (dataset, study, the window layout) import
+# without torch — the live simulator and the batch study read them, and torch alone costs ~200 MB of RSS
+_EXPORTS = {
+    "FusionDataset": "dataset",
+    "EmoWearWindows": "emowear",
+    "PhysioPretraining": "emowear",
+    "load_emowear_csv": "emowear",
+    "pretrain_physio_encoder": "emowear",
+    "export_onnx": "export",
+    "FaceClip": "face_heads",
+    "load_daisee_labels": "face_heads",
+    "load_face_clips": "face_heads",
+    "train_face_heads": "face_heads",
+    "load_study": "study",
+    "synthetic_dataset": "synthetic",
+    "synthetic_emowear": "synthetic",
+    "TrainConfig": "train",
+    "TrainedModel": "train",
+    "train_fusion": "train",
+}
+
+
+def __getattr__(name: str) -> object:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
+
 
 __all__ = [
     "EmoWearWindows",
