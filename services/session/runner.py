@@ -21,6 +21,7 @@ from services.estimator.baseline import baseline_summary, save_baseline
 from services.session.protocol import SessionError, SessionState, now, open_session, steps
 from services.session.survey import ask_terminal, check_answers
 
+REPO_ROOT = Path(__file__).resolve().parents[2]
 Say = Callable[[str], None]
 Ask = Callable[[str], str]
 
@@ -140,6 +141,9 @@ class SessionRunner:
 
     def _estimator(self) -> tuple[str, ...]:
         settings = [f"model_path={self._model()!r}"]
+        heads = (REPO_ROOT / self.opts.model_path).with_name("face_heads.npz")
+        if self._model() != self.opts.model_path and heads.exists():  # an adapted model keeps the base's face heads
+            settings.append(f"face_heads_path={str(heads)!r}")
         if self.opts.normalize and (self.dir / "baseline.json").exists():
             settings.append(f"baseline_path={str(self.dir / 'baseline.json')!r}")
         return tuple(settings)
