@@ -13,9 +13,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from common.messages import OperatorBaseline
+from services.session.baseline import SETTLE_S
 from services.session.checks import CheckResult, SensorChecks
 from sim.study import ParticipantRun, start_participant
 
+WARMUP_S = 3.0
 CHECK_S = 5.0
 TRIAL_BUDGET_S = 240.0
 
@@ -43,14 +45,15 @@ class SimBackend:
                                traits=self.traits)  # fmt: skip
         bus, site = ps.network.session(), ps.network.site
         checks = SensorChecks(bus, site, self.participant)
-        ps.network.run_for(3.0)  # the estimator's first face tokens; the bands' first batches
+        ps.network.run_for(WARMUP_S)  # the estimator's first face tokens; the bands' first batches
         checks.begin(ps.network.clock.now_ns())
         ps.network.run_for(CHECK_S)
         results = checks.results(ps.network.clock.now_ns())
         checks.close()
-        recording = ps.run.baseline
-        ps.network.run_for(baseline_s + 10.0 - 3.0 - CHECK_S + 0.5)  # the whole rest (settle included)
-        assert recording is not None
+        recording = ps.run.baseline  # begun at the stack's start: the checks fall inside its settle time
+        if recording is None:
+            raise RuntimeError("the simulator started without a baseline recording")
+        ps.network.run_for(baseline_s + SETTLE_S - WARMUP_S - CHECK_S + 0.5)  # the rest of the rest
         baseline = recording.result(ps.network.clock.now_ns())
         ps.run.baseline = None
         ps.stack.close()
