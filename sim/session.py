@@ -29,12 +29,14 @@ from sim.operator.config import load_operator_config
 from sim.operator.face import FaceDriver
 from sim.operator.fatigue import Fatigue
 from sim.operator.hands import HandsPlanner, Reach
+from sim.operator.holding import hold_point
 from sim.operator.physiology import PhysioDrive, PhysioDriver
 from sim.operator.traits import sample_traits, with_traits
 from sim.signals.imu import ForearmTrack, ImuSynth
 from sim.signals.ppg import PpgSynth
 from sim.signals.radar import RadarSynth
 from sim.tasks.config import load_tasks_config
+from sim.tasks.objects import TaskObject
 from sim.tasks.records import Subgoal, TaskRecord
 from sim.tasks.trial import TaskTrial
 from sim.world.config import load_world_config
@@ -226,6 +228,9 @@ class SimSession:
         pending = self.trial.pending if self.trial else None
         if pending is None or pending.pair in self._assists or self.hands.busy(pending.pair, t_s):
             return
+        others = {o.holder for o in self.trial.objects.values()} - {None, pending.pair}
+        if any(self.hands.busy(p, t_s) for p in others):
+            return  # the other hand is still bringing what it holds (T3's tube): wait until it is offered
         reach = self._reach(pending)
         if reach is None:
             return
@@ -245,8 +250,11 @@ class SimSession:
             pick_p = self.world.to_base(pair, self.world.tcp_position(pair))
         else:
             pick_p = trial.object_point(pending.item, "grasp", pair)
-        if pending.action == "lift":
-            place_p = pick_p + np.array([0.0, 0.0, self.tasks_cfg.grasp.lift_height_m + 0.02])
+        stages = next(i.stages for i in trial.spec.items if i.name == pending.item)
+        if pending.action == "lift" or (pending.action == "grasp" and "lift" in stages and "place" not in stages):
+            # an item held up rather than put somewhere (T3's tube): grasp it and raise it in one reach, to where
+            # the other pair reaches what it hosts
+            place_p = self._hold_point(pending, obj, pick_p, self.tasks_cfg.grasp.lift_height_m + 0.02)
             return Reach(pair=pair, pick_p=pick_p, place_p=place_p, release=False)
         goal = pending.goal or next((g.name for g in trial.spec.goals if obj.kind in g.accepts), "")
         if not goal:
@@ -265,6 +273,21 @@ class SimSession:
             place_p=self.world.to_base(pair, place_world),
             place_tolerance_m=spec.tolerance_xy_m,
         )
+
+    def _hold_point(self, pending: Subgoal, obj: TaskObject, pick_p: np.ndarray, lift_m: float) -> np.ndarray:
+        """Where the holder lifts `obj` to: straight up, or offered to the pair that puts an item into it."""
+        trial = self.trial
+        assert trial is not None
+        for goal in trial.spec.goals:
+            if goal.host != pending.item:
+                continue
+            for item in trial.spec.items:
+                if item.kind in goal.accepts and item.pair in PAIRS and item.pair != pending.pair:
+                    guest = trial.objects[item.name]
+                    entry_dz = self.tasks_cfg.kinds[guest.kind].grasp_height_m - guest.height / 2
+                    clearance = self.op_cfg.hands.min_clearance_m
+                    return hold_point(self.world, obj, pending.pair, item.pair, pick_p, lift_m, entry_dz, clearance)
+        return pick_p + np.array([0.0, 0.0, lift_m])
 
     def _release_idle_masters(self) -> None:
         """An assist's targets stopped: the master goes back to teach mode and the hand takes it up there."""

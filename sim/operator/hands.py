@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 
 PRECISION_PHASES = ("align", "descend")
 NOISE_LINES = 3
+OVERSHOOT_BACKOFF = (1.0, 0.5, 0.25, 0.0)  # fractions of a drawn overshoot tried, largest first
 MAX_CORRECTIONS = 4
 # A clean reach's final aim lands well inside the tolerance: lateral sd and cap as fractions of it.
 CLEAN_AIM_SD, CLEAN_AIM_MAX = 0.2, 0.5
@@ -239,13 +240,14 @@ class _ReachBuilder:
         self._aimed_move(pick_aim, grasp_tol, gripper=c.open_m)
         self._descend(pick_aim, grasp_tol)
         self._grip(c.closed_m, "close")
-        self._move(self._above(pick_aim), c.free_width_m, "lift")
+        self._move(self._above(pick_aim), c.free_width_m, "lift", over=pick_aim)
         if error == "misgrasp":
             self._pause("notice")
             return self._segments, self._spans
         place_aim = place + self._final_offset(place_tol, error == "misplacement")
         if error == "drop":
-            self._move(0.5 * (self._above(pick_aim) + self._above(place_aim)), c.free_width_m, "carry")
+            way = 0.5 * (self._above(pick_aim) + self._above(place_aim))
+            self._move(way, c.free_width_m, "carry", over=np.maximum(pick_aim, place_aim))
             self._grip(c.open_m, "drop")
             self._pause("notice")
             return self._segments, self._spans
@@ -253,7 +255,7 @@ class _ReachBuilder:
         self._descend(place_aim, place_tol)
         if r.release:
             self._grip(c.open_m, "open")
-            self._move(self._above(place_aim), c.free_width_m, "retreat")
+            self._move(self._above(place_aim), c.free_width_m, "retreat", over=place_aim)
         return self._segments, self._spans
 
     def _final_offset(self, tolerance: float, erring: bool) -> np.ndarray:
@@ -277,7 +279,11 @@ class _ReachBuilder:
         travel[2] = 0.0
         lateral = self._rng.normal(0.0, c.aim_sd_m / self._traits.skill, 3) * np.array([1.0, 1.0, 0.0])
         overshoot = c.overshoot * travel + lateral
-        self._move(above + overshoot, c.free_width_m, first_label, gripper)
+        for scale in OVERSHOOT_BACKOFF:  # an overshoot beyond the arm's reach is cut short, not attempted
+            if self._reachable(above + scale * overshoot, aim):
+                break
+        overshoot = scale * overshoot
+        self._move(above + overshoot, c.free_width_m, first_label, gripper, over=aim)
         n = self._rng.poisson(c.corrections_mean * self._slow * (1.0 + self._strain.difficulty) / self._traits.skill)
         t_align = self._t
         residual = overshoot
@@ -285,10 +291,12 @@ class _ReachBuilder:
             residual = residual * c.correction_gain
             if np.linalg.norm(residual) < 0.2 * tolerance:
                 break  # close enough that only the final, aimed sub-movement remains
+            if not self._reachable(above + residual, aim):
+                continue
             self._pause("align", self._hesitation())
-            self._move(above + residual, tolerance, "align")
+            self._move(above + residual, tolerance, "align", over=aim)
         self._pause("align", self._hesitation())
-        self._move(above, tolerance, "align")
+        self._move(above, tolerance, "align", over=aim)
         self._spans.append((t_align, self._t))
 
     def _descend(self, aim: np.ndarray, tolerance: float) -> None:
@@ -303,8 +311,12 @@ class _ReachBuilder:
     def _tcp(self) -> np.ndarray:
         return self._kin.fk(self._x[:6])[:3, 3]
 
-    def _move(self, p: np.ndarray, width: float, label: str, gripper: float | None = None) -> None:
-        q = self._solve(p)
+    def _move(
+        self, p: np.ndarray, width: float, label: str, gripper: float | None = None, over: np.ndarray | None = None
+    ) -> None:
+        """A minimum-jerk move to TCP point `p`; a waypoint `over` a pick or place point may be lowered
+        towards the minimum clearance above it where the arm cannot reach it."""
+        q = self._solve(p, over)
         target = np.append(q, self._x[6] if gripper is None else gripper)
         distance = float(np.linalg.norm(p - self._tcp()))
         duration = fitts_time(distance, width, self._traits.skill, self._cfg, self._strain.fatigue)
@@ -323,14 +335,25 @@ class _ReachBuilder:
         self._segments.append(seg)
         self._t, self._x = seg.t1_s, target
 
-    def _solve(self, p: np.ndarray) -> np.ndarray:
-        """Top-down IK for `p`; a waypoint above the workspace is lowered towards the minimum clearance."""
+    def _solve(self, p: np.ndarray, over: np.ndarray | None = None) -> np.ndarray:
+        """Top-down IK for `p`; a waypoint `over` a point is lowered towards it where the arm cannot reach it."""
+        q = self._lowered(p, over)
+        if q is None:
+            where = np.round(p, 3).tolist()
+            raise ValueError(f"pair {self._reach.pair}: TCP point {where} m is outside the top-down reach")
+        return q
+
+    def _reachable(self, p: np.ndarray, over: np.ndarray) -> bool:
+        return self._lowered(p, over) is not None
+
+    def _lowered(self, p: np.ndarray, over: np.ndarray | None) -> np.ndarray | None:
         kin, c = self._kin, self._cfg
-        for drop in np.arange(0.0, c.clearance_m - c.min_clearance_m + 1e-9, 0.01):
-            q = kin.ik_top_down(p - np.array([0.0, 0.0, drop]), self._x[:6], self._reach.yaw)
+        if over is None:
+            return kin.ik_top_down(p, self._x[:6], self._reach.yaw)
+        # down to the minimum clearance over the point, then (an aim at the slab's edge) level with it
+        heights = [*np.arange(p[2], over[2] + c.min_clearance_m - 1e-9, -0.01), over[2]]
+        for z in heights:
+            q = kin.ik_top_down(np.array([p[0], p[1], z]), self._x[:6], self._reach.yaw)
             if q is not None:
                 return q
-            if p[2] - drop <= max(self._reach.pick_p[2], self._reach.place_p[2]) + 1e-9:
-                break
-        where = np.round(p, 3).tolist()
-        raise ValueError(f"pair {self._reach.pair}: TCP point {where} m is outside the top-down reach")
+        return None

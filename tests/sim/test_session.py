@@ -158,3 +158,30 @@ def test_forearm_gyro_follows_the_master_arm_and_acc_reads_gravity_at_rest():
     acc = _decoded(out, "left")["acc"]
     a = np.linalg.norm(np.concatenate([b for _, b in acc]), axis=1)
     assert abs(np.median(a) - 1000.0) < 100.0
+
+
+def _trial_events(task: int, seed: int, max_s: float) -> list[TaskEvent]:
+    plan = SessionPlan(site="t", tasks=(task,), trials_per_task=1, seed=seed, camera_hz=0.1, face_hz=0.1)
+    s = SimSession(plan, T0)
+    events: list[TaskEvent] = []
+    t = T0
+    while not s.done and t < T0 + max_s * NS_PER_S:
+        t += 20_000_000
+        for pair in ("left", "right"):
+            m = s.world.masters[pair]
+            s.on_joint_command(
+                "slave", JointCommand(t_ns=t, pair=pair, role="slave", q=list(m.q), gripper_m=m.gripper_m)
+            )
+        events += [m for _, m in s.step(t) if isinstance(m, TaskEvent)]
+    return events
+
+
+def test_task_3_the_left_pair_offers_the_lifted_tube_and_the_right_pair_puts_the_block_in_it():
+    # seeds whose layouts put the tube's opening beyond the right slave's reach where the tube lay, so the
+    # block goes in only once the left hand holds it out towards the centre line
+    for seed in (1, 2):
+        events = _trial_events(3, seed, 185.0)
+        end = events[-1]
+        assert end.kind == "end" and end.success, f"seed {seed}: {[(e.kind, e.detail) for e in events]}"
+        achieved = [e for e in events if e.kind == "progress" and e.detail == "achieved"]
+        assert [e.pair for e in achieved][-1] == "right" and end.progress == 1.0
