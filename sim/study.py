@@ -459,9 +459,11 @@ def run(args: argparse.Namespace) -> int:
     return 0 if summary["participants"] else 1
 
 
-def run_benchmark(participants: int = 2, tasks: str = "1", trials: int = 1) -> dict:
+def run_benchmark(participants: int = 2, tasks: str = "1,2,3", trials: int = 1) -> dict:
     """`asa bench study`: a small batch study timed end to end (2 cores), then the analysis on it; the full
-    study's wall time (30 participants × 3 tasks × 3 trials) is extrapolated from the simulated-seconds rate."""
+    study's wall time (30 participants × 3 tasks × 3 trials) is extrapolated from the simulated-seconds rate.
+    Every task is in the sample: their trials differ in length and cost (task 1 alone ran faster per simulated
+    second than the mix, and task 3 slower when it never completed)."""
     import tempfile
 
     from services.study.dataset import load_dataset
@@ -480,13 +482,17 @@ def run_benchmark(participants: int = 2, tasks: str = "1", trials: int = 1) -> d
         state_proportions(ds)
         evaluate_methods(ds)
         analysis = time.perf_counter() - t1
-    rate = summary["simulated_s"] / wall  # simulated seconds per wall second, all cores
+    # a few participants of unequal length leave a core idle at the end, which 30 of them, shared out as each
+    # one ends, hardly do: the full study's rate is each participant's own rate on a core times the cores
+    per_core = summary["simulated_s"] / summary["participant_wall_s"]
     full_simulated_s = 30 * 9 * summary["simulated_s"] / max(1, summary["trials"])
     return {
         "wall_s": round(wall, 1),
         "participants": participants,
+        "jobs": args.jobs,
         "simulated_s": summary["simulated_s"],
-        "simulated_s_per_wall_s": round(rate, 2),
-        "full_study_wall_s_estimate": round(full_simulated_s / rate, 0),
+        "simulated_s_per_wall_s": round(summary["simulated_s"] / wall, 2),
+        "simulated_s_per_core_s": round(per_core, 2),
+        "full_study_wall_s_estimate": round(full_simulated_s / (per_core * args.jobs), 0),
         "analysis_s": round(analysis, 2),
     }

@@ -124,6 +124,7 @@ class HandsPlanner:
 
             kinematics = ArmKinematics.default()
         self._kin = kinematics
+        self._ceiling = TopDownCeiling(kinematics)
         self._traits, self._rng, self._cfg, self._errors = traits, rng, hands, errors
         rest = np.append(np.asarray(hands.rest_q, dtype=float), hands.open_m)
         self._tracks = {p: Track([MinJerkSegment(t0_s, 1e-3, rest, rest, "rest")]) for p in pairs}
@@ -178,7 +179,7 @@ class HandsPlanner:
         error = self._draw_error(reach, difficulty, adverse, fatigue)
         self.set_steadiness(reach.pair, adverse=adverse, fatigue=fatigue)
         strain = _Strain(adverse, difficulty, fatigue)
-        builder = _ReachBuilder(self._kin, self._traits, self._cfg, self._rng, reach, strain)
+        builder = _ReachBuilder(self._kin, self._ceiling, self._traits, self._cfg, self._rng, reach, strain)
         segments, spans = builder.build(t_s, self.pose(reach.pair, t_s), error)
         return self._install(reach.pair, segments, error, spans)
 
@@ -211,13 +212,14 @@ class _ReachBuilder:
     def __init__(
         self,
         kin: ArmKinematics,
+        ceiling: TopDownCeiling,
         traits: OperatorTraits,
         config: HandsConfig,
         rng: np.random.Generator,
         reach: Reach,
         strain: _Strain,
     ) -> None:
-        self._kin, self._traits, self._cfg, self._rng = kin, traits, config, rng
+        self._kin, self._ceiling, self._traits, self._cfg, self._rng = kin, ceiling, traits, config, rng
         self._reach, self._strain = reach, strain
         self._slow = config.adverse_slowdown if strain.adverse else 1.0
         self._t = 0.0
@@ -350,10 +352,48 @@ class _ReachBuilder:
         kin, c = self._kin, self._cfg
         if over is None:
             return kin.ik_top_down(p, self._x[:6], self._reach.yaw)
-        # down to the minimum clearance over the point, then (an aim at the slab's edge) level with it
-        heights = [*np.arange(p[2], over[2] + c.min_clearance_m - 1e-9, -0.01), over[2]]
+        # down to the minimum clearance over the point, then (an aim at the slab's edge) level with it; from
+        # just under the slab's ceiling there, as heights above it fail (and a failing IK costs the most)
+        top = min(float(p[2]), self._ceiling.at(math.hypot(p[0], p[1])))
+        heights = [*np.arange(top, over[2] + c.min_clearance_m - 1e-9, -0.01), over[2]]
         for z in heights:
             q = kin.ik_top_down(np.array([p[0], p[1], z]), self._x[:6], self._reach.yaw)
             if q is not None:
                 return q
         return None
+
+
+class TopDownCeiling:
+    """The highest TCP z at which the arm reaches a point with the tool straight down, by distance from its
+    base axis (the top-down workspace is a thin slab): bisected with the IK once per 5 mm ring, on first use,
+    at both edges of the ring (the lower one counts), less a 2 mm margin. A guess to start from; the IK of
+    the actual point decides."""
+
+    RING_M = 0.005
+    MARGIN_M = 0.002
+
+    def __init__(self, kinematics: ArmKinematics, z_range: tuple[float, float] = (0.0, 0.25)) -> None:
+        self._kin = kinematics
+        self._z_range = z_range
+        self._edges: dict[int, float] = {}
+
+    def at(self, radius_m: float) -> float:
+        ring = math.floor(radius_m / self.RING_M)
+        return min(self._edge(ring), self._edge(ring + 1)) - self.MARGIN_M
+
+    def _edge(self, k: int) -> float:
+        if k not in self._edges:
+            self._edges[k] = self._bisect(k * self.RING_M)
+        return self._edges[k]
+
+    def _bisect(self, r: float) -> float:
+        kin, (lo, hi) = self._kin, self._z_range
+        seed = np.zeros(6)
+        if kin.ik_top_down(np.array([r, 0.0, lo]), seed) is None:
+            return math.inf  # nothing reachable at the table here: the guess does not limit the IK
+        if kin.ik_top_down(np.array([r, 0.0, hi]), seed) is not None:
+            return hi
+        for _ in range(7):  # 2 mm
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if kin.ik_top_down(np.array([r, 0.0, mid]), seed) is not None else (lo, mid)
+        return lo
