@@ -63,7 +63,12 @@ class TargetCache:
         return self._targets.get(object_name)
 
     def lookup(self, object_name: str, pair: str, now_ns: int, max_age_s: float | None = None) -> TargetReply:
-        """The latest target of `object_name` in `pair`'s frame, or a refusal saying why not."""
+        """The latest target of `object_name` in `pair`'s frame, or a refusal saying why not.
+
+        A class name stands for every instance of the class (a class seen several times at once is cached as
+        `test_tube_0`, `test_tube_1`, … left to right in the image): the answer is the fresh one nearest to
+        the pair's base, and names it. A task's sub-goal names the class of its object, not which one.
+        """
         limit = self.freshness_s if max_age_s is None else min(max_age_s, self.freshness_s)
 
         def refuse(reason: str) -> TargetReply:
@@ -71,25 +76,35 @@ class TargetCache:
 
         if pair not in self.pairs:
             return refuse(f"unknown pair {pair!r}; calibrated pairs: {', '.join(self.pairs)}")
-        base_name = object_name.rstrip("0123456789").rstrip("_") if object_name not in self.known else object_name
-        if object_name not in self.known and base_name not in self.known:
+        if object_name not in self.known and _class_of(object_name) not in self.known:
             return refuse(f"unknown object {object_name!r}; the detector knows {', '.join(sorted(self.known))}")
-        target = self._targets.get(object_name)
-        if target is None:
+        if object_name in self.known:
+            seen = [t for name, t in self._targets.items() if name == object_name or _class_of(name) == object_name]
+        else:
+            seen = [t] if (t := self._targets.get(object_name)) is not None else []
+        if not seen:
             return refuse(f"object {object_name!r} has not been seen")
-        age_s = (now_ns - target.t_ns) / NS_PER_S
-        if age_s > limit:
+        fresh = [t for t in seen if (now_ns - t.t_ns) / NS_PER_S <= limit]
+        if not fresh:
+            age_s = (now_ns - max(t.t_ns for t in seen)) / NS_PER_S
             return refuse(f"target {object_name!r} is {age_s:.2f} s old (limit {limit:.2f} s)")
+        target = min(fresh, key=lambda t: float(np.linalg.norm(t.p_base[pair])))
         return TargetReply(
             t_ns=now_ns,
-            object_name=object_name,
+            object_name=target.object_name,
             pair=pair,
             ok=True,
             p_base=[float(v) for v in target.p_base[pair]],
             target_t_ns=target.t_ns,
-            age_s=age_s,
+            age_s=(now_ns - target.t_ns) / NS_PER_S,
             confidence=target.confidence,
         )
 
     def __len__(self) -> int:
         return len(self._targets)
+
+
+def _class_of(name: str) -> str:
+    """The class of an instance name (`test_tube_2` → `test_tube`); a name without an index is its own."""
+    stem, sep, index = name.rpartition("_")
+    return stem if sep and index.isdigit() else name

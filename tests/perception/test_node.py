@@ -145,3 +145,19 @@ def test_perception_refuses_to_start_without_a_calibration(tmp_path):
     cfg = load_config(None, PerceptionConfig, [f"calibration_dir={str(tmp_path)!r}"])
     with pytest.raises(FileNotFoundError, match="no calibration for camera 'overhead' and pair 'left'"):
         start_batch(Perception, cfg, InProcNetwork(SITE))
+
+
+def test_a_class_seen_several_times_is_answered_with_its_fresh_instance_nearest_the_pairs_base(perception):
+    # a task's sub-goal names the class ("test_tube"); the cache holds the tubes as test_tube_0, test_tube_1, …
+    net, _svc, probe, targets = perception
+    _publish_scene(net, probe, task_scene(load_object_table(), INTR))
+    tubes = {k[0]: np.array(v.p_base) for k, v in targets.items() if k[0].startswith("test_tube_") and k[1] == "left"}
+    assert len(tubes) >= 2
+    reply = _query(probe, "test_tube", "left")
+    nearest = min(tubes, key=lambda n: np.linalg.norm(tubes[n]))
+    assert reply.ok and reply.object_name == nearest
+    assert np.allclose(reply.p_base, tubes[nearest], atol=1e-6)
+    assert _query(probe, "test_tube_1", "left").object_name == "test_tube_1"  # an instance asked by name
+    net.run_for(0.8)
+    stale = _query(probe, "test_tube", "left")
+    assert not stale.ok and stale.reason.startswith("target 'test_tube' is 0.8")
