@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import sys
@@ -67,7 +68,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "study",
         "sim.study:run_benchmark",
         {"full_study_wall_s_estimate": ("<=", 900.0)},
-        baseline="2 participants × task 1 measured; 30 × 9 trials extrapolated from the simulated-seconds rate",
+        baseline="2 participants × tasks 1–3 measured; 30 × 9 trials extrapolated from their rate per core",
     ),
     Benchmark(
         "sim-world",
@@ -112,7 +113,8 @@ def run(args: argparse.Namespace) -> int:
     results: dict[str, dict] = {}
     for bench in chosen:
         print(f"running {bench.name} …", file=sys.stderr, flush=True)
-        figures = bench.load()()
+        with contextlib.redirect_stdout(sys.stderr):  # a benchmark's own prints must not break --json's object
+            figures = bench.load()()
         results[bench.name] = {"figures": figures, "targets": evaluate(bench, figures), "baseline": bench.baseline}
     if args.json:
         if len(chosen) == 1:  # `asa bench bus --json` prints that benchmark's figures at the top level
