@@ -10,7 +10,7 @@ from pathlib import Path
 
 import zenoh
 
-from common.bus.base import Bus, Closeable, LivelinessHandler, Mode, Publisher, QueryHandler, RawMessage
+from common.bus.base import Bus, Closeable, LivelinessHandler, Mode, Publisher, QueryHandler
 from common.bus.channel import Subscription, decode_log
 from common.codec import DecodeError, decode, encode, encoding_of
 from common.config import BusConfig, ConfigError, TlsConfig
@@ -139,10 +139,10 @@ class ZenohBus(Bus):
 
     def subscribe(self, key_expr, schema, handler=None, *, mode=Mode.LATEST, capacity=16, on_ready=None):
         sub = Subscription(key_expr, schema, handler, mode, capacity, self.stats, on_ready, self._validator())
-        clock = self.clock
+        now_ns, deliver = self.clock.now_ns, sub.deliver
 
-        def on_sample(sample: zenoh.Sample) -> None:
-            sub.push(RawMessage(str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes(), clock.now_ns()))
+        def on_sample(sample: zenoh.Sample) -> None:  # the hot path: straight to the subscription
+            deliver(str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes(), now_ns())
 
         zsub = self.session.declare_subscriber(key_expr, on_sample)
         sub.bind(zsub.undeclare)
