@@ -13,7 +13,7 @@ import msgspec
 from common import keys
 from common.bus import Mode
 from common.config import ServiceConfig
-from common.messages import AssistEvent, DisplayMessage, JointCommand, Message
+from common.messages import AssistEvent, ControlMode, DisplayMessage, JointCommand, Message
 from common.runtime import Service, ServiceContext
 from sim.session import SessionPlan, SimSession
 
@@ -77,6 +77,13 @@ class Simulator(Service):
             keys.assist_episode(site, "*"),
             AssistEvent,
             lambda k, m: self.session.on_assist_event(m),
+            mode=Mode.FIFO,
+            capacity=64,
+        )
+        ctx.subscribe(
+            keys.control_mode(site, "*"),
+            ControlMode,
+            lambda k, m: self.session.on_control_mode(m),
             mode=Mode.FIFO,
             capacity=64,
         )

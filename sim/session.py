@@ -17,7 +17,7 @@ import numpy as np
 from common import keys
 from common.images import encode_face_frame, encode_rgbd
 from common.labels import GROUPS, PAIRS, SIDES
-from common.messages import AssistEvent, DisplayMessage, JointCommand, Message, SelfAnnotation
+from common.messages import AssistEvent, ControlMode, DisplayMessage, JointCommand, Message, SelfAnnotation
 from common.time import NS_PER_S
 from sim.annotation import annotate, flag_moments
 from sim.camera.config import load_camera_config
@@ -43,6 +43,7 @@ from sim.world.config import load_world_config
 from sim.world.world import World
 
 Output = tuple[str, Message]
+ALIGN_GAP_RAD = 0.1  # a master this far from its slave (any joint) is brought to it when the relay waits
 MASTER_IDLE_S = 0.3  # no master target for this long: the assist is over, the master returns to teach mode
 
 
@@ -118,6 +119,7 @@ class SimSession:
         self._master_cmd_ns: dict[str, int] = dict.fromkeys(PAIRS, 0)
         self._assists: dict[str, str] = {}  # pair → episode id while the robot drives it
         self._cued: set[str] = set()
+        self._aligning: set[str] = set()  # pairs whose arm controller waits for the master to meet the slave
         self._seq = 0
         self.annotations: list[SelfAnnotation] = []
         self._arm_links = [
@@ -142,6 +144,13 @@ class SimSession:
     def on_display(self, msg: DisplayMessage) -> None:
         if msg.cue == "vibrate" and msg.episode_id:
             self._cued.add(msg.episode_id)
+
+    def on_control_mode(self, msg: ControlMode) -> None:
+        """The arm controller's mode of a pair: "aligning" asks the operator to bring the master to the slave."""
+        if msg.mode == "aligning":
+            self._aligning.add(msg.pair)
+        else:
+            self._aligning.discard(msg.pair)
 
     def on_assist_event(self, ev: AssistEvent) -> None:
         if self.affect is None or (ev.source == "coordinator" and ev.state not in ("aborted", "completed")):
@@ -192,6 +201,7 @@ class SimSession:
         t_s = self._trial_s()
         task = self.task_trial[0]
         difficulty = self.op_cfg.affect.task_difficulty[task - 1]
+        self._align_masters(t_s)
         self._plan_reaches(t_s, difficulty)
         cmd = self.hands.command(t_s)
         for pair in PAIRS:
@@ -224,10 +234,22 @@ class SimSession:
         t = self._session_s()
         return next((state for start, stop, state in self.plan.scripted_states if start <= t < stop), None)
 
+    def _align_masters(self, t_s: float) -> None:
+        """As the display asks: a master the arm controller will not relay (it is too far from its slave, e.g.
+        moved before the relay engaged) is brought to the slave's pose, and the relay ramps in from there."""
+        for pair in self._aligning:
+            master, slave = self.world.masters[pair], self.world.slaves[pair]
+            if pair in self._assists or master.mode != "teach" or self.hands.aligning(pair, t_s):
+                continue
+            if float(np.max(np.abs(master.q - slave.q))) > ALIGN_GAP_RAD:
+                self.hands.align(t_s, pair, slave.q, slave.gripper_m)
+
     def _plan_reaches(self, t_s: float, difficulty: float) -> None:
         pending = self.trial.pending if self.trial else None
         if pending is None or pending.pair in self._assists or self.hands.busy(pending.pair, t_s):
             return
+        if pending.pair in self._aligning:
+            return  # the relay is not engaged: the slave would not follow
         others = {o.holder for o in self.trial.objects.values()} - {None, pending.pair}
         if any(self.hands.busy(p, t_s) for p in others):
             return  # the other hand is still bringing what it holds (T3's tube): wait until it is offered

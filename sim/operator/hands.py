@@ -35,6 +35,7 @@ PRECISION_PHASES = ("align", "descend")
 NOISE_LINES = 3
 OVERSHOOT_BACKOFF = (1.0, 0.5, 0.25, 0.0)  # fractions of a drawn overshoot tried, largest first
 MAX_CORRECTIONS = 4
+ALIGN_LABEL, ALIGN_SPEED_RAD_S = "align_master", 1.0  # the hand's move onto the slave's pose, at most this fast
 # A clean reach's final aim lands well inside the tolerance: lateral sd and cap as fractions of it.
 CLEAN_AIM_SD, CLEAN_AIM_MAX = 0.2, 0.5
 NOISE_BAND_HZ = (0.3, 1.5)
@@ -171,6 +172,21 @@ class HandsPlanner:
         p0, p1 = self._kin.fk(start[:6])[:3, 3], self._kin.fk(rest[:6])[:3, 3]
         duration = fitts_time(float(np.linalg.norm(p1 - p0)), self._cfg.free_width_m, self._traits.skill, self._cfg)
         return self._install(pair, [MinJerkSegment(t_s, duration, start, rest, "rest")], None, [])
+
+    def align(self, t_s: float, pair: str, q: np.ndarray, gripper_m: float) -> ReachPlan:
+        """Brings the master to pose `q` (the slave's) in one smooth joint move, as the arm controller's display
+        asks before it relays a pair; replaces the pair's current plan."""
+        start = self.pose(pair, t_s)
+        target = np.append(np.asarray(q, dtype=float), gripper_m)
+        p0, p1 = self._kin.fk(start[:6])[:3, 3], self._kin.fk(target[:6])[:3, 3]
+        fitts = fitts_time(float(np.linalg.norm(p1 - p0)), self._cfg.free_width_m, self._traits.skill, self._cfg)
+        duration = max(fitts, float(np.max(np.abs(target[:6] - start[:6]))) / ALIGN_SPEED_RAD_S)
+        return self._install(pair, [MinJerkSegment(t_s, duration, start, target, ALIGN_LABEL)], None, [])
+
+    def aligning(self, pair: str, t_s: float) -> bool:
+        """Whether the pair's hand is still on its way to the slave's pose (`align`)."""
+        track = self._tracks[pair]
+        return t_s < track.t_end_s and track.segments[-1].label == ALIGN_LABEL
 
     def plan(self, t_s: float, reach: Reach, *, difficulty: float, adverse: bool, fatigue: float = 0.0) -> ReachPlan:
         """Plans `reach` from where the pair is at `t_s`; replaces the pair's current plan."""

@@ -185,3 +185,25 @@ def test_task_3_the_left_pair_offers_the_lifted_tube_and_the_right_pair_puts_the
         assert end.kind == "end" and end.success, f"seed {seed}: {[(e.kind, e.detail) for e in events]}"
         achieved = [e for e in events if e.kind == "progress" and e.detail == "achieved"]
         assert [e.pair for e in achieved][-1] == "right" and end.progress == 1.0
+
+
+def test_a_master_moved_before_the_relay_engaged_is_brought_back_to_its_slave_when_the_pair_is_aligning():
+    from common.messages import ControlMode
+
+    s = SimSession(SessionPlan(site="t", tasks=(1,), trials_per_task=1, camera_hz=0.1, face_hz=0.1), T0)
+    t = T0
+
+    def run(seconds: float) -> None:
+        nonlocal t
+        end = t + int(seconds * NS_PER_S)
+        while t < end:
+            t += 20_000_000
+            s.step(t)  # nothing relays: the slaves stay where they are
+
+    run(4.0)
+    gap = float(np.max(np.abs(s.world.masters["right"].q - s.world.slaves["right"].q)))
+    assert gap > 0.5, "the hand took the master to its rest pose while the slave stayed home"
+    s.on_control_mode(ControlMode(t_ns=t, pair="right", mode="aligning", reason="master–slave gap"))
+    run(4.0)
+    assert float(np.max(np.abs(s.world.masters["right"].q - s.world.slaves["right"].q))) < 0.1
+    assert float(np.max(np.abs(s.world.masters["left"].q - s.world.slaves["left"].q))) > 0.5  # not asked: left as is
