@@ -154,3 +154,4 @@ class TargetReply(Message, frozen=True, kw_only=True):
     age_s: float = 0.0
     confidence: float = 0.0
     reason: str = ""
+    covered_s: float = 0.0  # how long its place has been covered (an arm over it): the position is from before

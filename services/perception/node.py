@@ -35,6 +35,10 @@ class PerceptionConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_
     calibration_dir: str = "deploy/calibration/sim"
     pairs: list[str] = msgspec.field(default_factory=lambda: list(PAIRS))
     freshness_s: float = 0.5
+    # an object whose place something nearer covers (an arm over it, by at least covered_margin_m) stays valid
+    # for up to covered_hold_s after it was last seen (services/perception/cache.py); 0 = it ages at once
+    covered_hold_s: float = 10.0
+    covered_margin_m: float = 0.015
     min_change_m: float = 0.002
     skip_truncated: bool = True
 
@@ -69,7 +73,9 @@ class Perception(Service):
         self.ctx = ctx
         detector = make_detector(cfg.detector.name, cfg.detector.options or None)
         self.localizer = Localizer(detector, load_transforms(cfg), cfg.skip_truncated)
-        self.cache = TargetCache(set(detector.class_names), tuple(cfg.pairs), cfg.freshness_s, cfg.min_change_m)
+        self.cache = TargetCache(
+            set(detector.class_names), tuple(cfg.pairs), cfg.freshness_s, cfg.min_change_m, cfg.covered_hold_s
+        )
         self.frames = 0
         self.queries = 0
         self.refusals = 0
@@ -81,11 +87,17 @@ class Perception(Service):
     def on_frame(self, t_ns: int, color: np.ndarray, depth: np.ndarray, depth_scale: float, intr: Intrinsics) -> None:
         self.frames += 1
         camera_id = self.config.camera.camera_id
+        seen = set()
         for target in self.localizer.localize(t_ns, color, depth, depth_scale, intr):
+            seen.add(target.object_name)
             for msg in self.cache.update(target):
                 key = keys.object_target(self.ctx.site, msg.object_name, msg.pair)
                 pub = self._pubs.get(key) or self._pubs.setdefault(key, self.ctx.publisher(key, ObjectTarget))
                 pub.put(msgspec.structs.replace(msg, camera_id=camera_id))
+        margin = self.config.covered_margin_m
+        for target in self.cache.unseen(seen, t_ns):
+            if covered(target.p_camera, depth, depth_scale, intr, margin):
+                self.cache.cover(target.object_name, t_ns)
 
     def on_query(self, key: str, request: TargetQuery | None) -> TargetReply:
         """Runs on the bus thread: it only reads the cache."""
@@ -113,3 +125,18 @@ class Perception(Service):
         }
         self.localizer.times.reset()
         return extra
+
+
+def covered(p_camera: np.ndarray, depth: np.ndarray, depth_scale: float, intr: Intrinsics, margin_m: float) -> bool:
+    """Whether the depth image shows something at least `margin_m` nearer than the object at its place (the
+    median of the valid depth in a 5×5 window about its projection)."""
+    x, y, z = (float(v) for v in p_camera)
+    if z <= 0.0:
+        return False
+    u, v = round(intr.fx * x / z + intr.ppx), round(intr.fy * y / z + intr.ppy)
+    h, w = depth.shape
+    window = depth[max(0, v - 2) : min(h, v + 3), max(0, u - 2) : min(w, u + 3)]
+    valid = window[window > 0]
+    if not 0 <= u < w or not 0 <= v < h or valid.size == 0:
+        return False
+    return float(np.median(valid)) * depth_scale < z - margin_m

@@ -161,3 +161,45 @@ def test_a_class_seen_several_times_is_answered_with_its_fresh_instance_nearest_
     net.run_for(0.8)
     stale = _query(probe, "test_tube", "left")
     assert not stale.ok and stale.reason.startswith("target 'test_tube' is 0.8")
+
+
+def _publish_covered(net, probe, objects, hidden, seq, depth_m=0.5):
+    """A frame without `hidden`, something grey at `depth_m` over its place (a gripper hovering above it)."""
+    table = load_object_table()
+    color, depth = render_scene(table, [o for o in objects if o.name != hidden.name], rng=np.random.default_rng(seq))
+    u, v = (round(c) for c in hidden.centre_px)
+    color[v - 25 : v + 25, u - 25 : u + 25] = 90
+    depth[v - 25 : v + 25, u - 25 : u + 25] = int(depth_m / 0.001)
+    frame = encode_rgbd(net.clock.now_ns(), "overhead", color, depth, 0.001, WIRE_INTR, color_format="png", seq=seq)
+    probe.publish(keys.sim_rgbd_camera(SITE, "overhead"), frame)
+    net.run_for(0.01)
+
+
+def test_an_object_covered_by_something_nearer_stays_valid_until_its_place_shows_the_table(perception):
+    net, _svc, probe, _ = perception
+    scene = task_scene(load_object_table(), INTR)
+    block = next(o for o in scene if o.name == "green_block")
+    _publish_scene(net, probe, scene)
+    seen = _query(probe, "green_block", "left")
+    for i in range(1, 9):  # 1.6 s of an arm hovering over the block
+        net.run_for(0.2)
+        _publish_covered(net, probe, scene, block, seq=i)
+    held = _query(probe, "green_block", "left")
+    assert held.ok and held.p_base == seen.p_base and held.covered_s > 1.5 and held.age_s < 0.5
+    _publish_scene(net, probe, [o for o in scene if o.name != "green_block"], seq=20)  # its place: the table
+    net.run_for(0.6)
+    _publish_scene(net, probe, [o for o in scene if o.name != "green_block"], seq=21)
+    gone = _query(probe, "green_block", "left")
+    assert not gone.ok and "old" in gone.reason
+
+
+def test_a_place_covered_for_longer_than_the_hold_lets_the_object_go_stale(perception):
+    net, _svc, probe, _ = perception
+    scene = task_scene(load_object_table(), INTR)
+    block = next(o for o in scene if o.name == "red_block")
+    _publish_scene(net, probe, scene)
+    for i in range(1, 60):  # 11.8 s covered, beyond the 10 s hold
+        net.run_for(0.2)
+        _publish_covered(net, probe, scene, block, seq=i)
+    stale = _query(probe, "red_block", "left")
+    assert not stale.ok and "old" in stale.reason
