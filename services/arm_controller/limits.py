@@ -20,7 +20,9 @@ class PlanningLimits(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
     v_max, a_max and j_max are per joint (rad/s, rad/s², rad/s³). The TCP stays inside `workspace`; the
     TCP and joints 3–6 stay `table_clearance` above the table plane z = `table_z` (m, pair base frame).
-    A trajectory's TCP path is checked every `path_check_dt` seconds.
+    A trajectory's TCP path is checked every `path_check_dt` seconds. An approach the arm cannot reach
+    top-down at its offset's height (the PiPER's top-down workspace is a thin slab) is lowered in 1 cm steps,
+    down to `min_approach_clearance` above the object; 0 keeps every approach at its offset.
     """
 
     v_max: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
@@ -30,6 +32,7 @@ class PlanningLimits(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     table_z: float = 0.0
     table_clearance: float = 0.005
     path_check_dt: float = 0.02
+    min_approach_clearance: float = 0.03
 
     def __post_init__(self) -> None:
         n = len(self.v_max)
@@ -40,6 +43,8 @@ class PlanningLimits(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             raise ValueError(f"table_z is {self.table_z}; it must be finite")
         if not (math.isfinite(self.table_clearance) and self.table_clearance >= 0.0):
             raise ValueError(f"table_clearance is {self.table_clearance} m; it must be finite and ≥ 0")
+        if not (math.isfinite(self.min_approach_clearance) and self.min_approach_clearance >= 0.0):
+            raise ValueError(f"min_approach_clearance is {self.min_approach_clearance} m; it must be finite and ≥ 0")
         if not (math.isfinite(self.path_check_dt) and self.path_check_dt > 0.0):
             raise ValueError(f"path_check_dt is {self.path_check_dt} s; it must be finite and > 0")
 

@@ -16,6 +16,7 @@ from services.arm_controller.trajectory import JointTrajectoryGenerator, Planned
 
 # Slack on joint-limit comparisons for Ruckig's floating-point extrema (rad).
 LIMIT_SLACK_RAD = 1e-9
+APPROACH_STEP_M = 0.01  # an unreachable approach height is lowered in these steps
 
 
 class RefusalReason(StrEnum):
@@ -85,11 +86,26 @@ class ApproachPlanner:
         if refusal is not None:
             return refusal
         q_goal = self._top_down_goal(p_tcp, q0, yaw)
+        lowest = p_o[2] + self.limits.min_approach_clearance
+        if q_goal is None and self.limits.min_approach_clearance > 0 and p_tcp[2] > lowest:
+            for z in np.arange(p_tcp[2] - APPROACH_STEP_M, lowest - 1e-9, -APPROACH_STEP_M):
+                lowered = np.array([p_tcp[0], p_tcp[1], z])
+                if (
+                    self._check_target(lowered) is None
+                    and (q_goal := self._top_down_goal(lowered, q0, yaw)) is not None
+                ):
+                    p_tcp = lowered  # the highest approach the arm reaches, at least min_approach_clearance up
+                    break
         if q_goal is None:
             yaw_text = "free yaw" if yaw is None else f"yaw {yaw:.3f} rad or that + π"
+            lowered = (
+                f", nor down to z = {lowest:.3f} m"
+                if self.limits.min_approach_clearance > 0 and p_tcp[2] > lowest
+                else ""
+            )
             return PlanRefusal(
                 RefusalReason.NO_IK,
-                f"no top-down IK solution within the joint limits for TCP target {_xyz(p_tcp)} m ({yaw_text})",
+                f"no top-down IK solution within the joint limits for TCP target {_xyz(p_tcp)} m ({yaw_text}){lowered}",
             )
         trajectory = self._generator.to_position(q0, dq0, ddq0, q_goal)
         if isinstance(trajectory, str):

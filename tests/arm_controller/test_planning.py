@@ -151,9 +151,28 @@ def test_overshoot_past_a_joint_limit_is_refused(planner: ApproachPlanner, q_sta
     assert "trajectory takes q2" in refusal.message
 
 
-def test_target_too_high_for_top_down_is_refused_as_no_ik(planner: ApproachPlanner, q_start: np.ndarray) -> None:
+def test_target_too_high_for_top_down_is_refused_as_no_ik(kin: ArmKinematics, q_start: np.ndarray) -> None:
+    planner = ApproachPlanner(kin, PlanningLimits(min_approach_clearance=0.0))  # approaches are never lowered
     refusal = _refusal(planner.plan(q_start, OBJECT, np.array([0.0, 0.0, 0.25])), RefusalReason.NO_IK)
     assert "(0.280, 0.100, 0.250)" in refusal.message
+
+
+def test_an_approach_above_the_top_down_slab_is_lowered_to_the_highest_height_the_arm_reaches(
+    planner: ApproachPlanner, kin: ArmKinematics, q_start: np.ndarray
+) -> None:
+    plan = _planned(planner.plan(q_start, OBJECT, np.array([0.0, 0.0, 0.25])))
+    z = float(plan.tcp_target[2])
+    assert OBJECT[2] + 0.03 <= z < 0.25 and np.allclose(plan.tcp_target[:2], OBJECT[:2])
+    assert kin.ik_top_down(np.array([*OBJECT[:2], z + 0.01]), q_start) is None  # one step higher: out of reach
+    assert np.allclose(kin.fk(plan.sample(0.05).q[-1])[:3, 3], plan.tcp_target, atol=2e-3)
+
+
+def test_an_approach_out_of_reach_even_at_the_minimum_clearance_is_refused_saying_so(
+    planner: ApproachPlanner, q_start: np.ndarray
+) -> None:
+    far = np.array([0.50, 0.10, 0.0])
+    refusal = _refusal(planner.plan(q_start, far, np.array([0.0, 0.0, 0.10])), RefusalReason.NO_IK)
+    assert "nor down to z = 0.030 m" in refusal.message
 
 
 def test_target_outside_the_workspace_box_is_refused(kin: ArmKinematics, q_start: np.ndarray) -> None:
