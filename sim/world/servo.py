@@ -25,7 +25,8 @@ class JointServo:
         self._v_max = np.asarray(config.v_max, dtype=float)
         self._a_max = np.asarray(config.a_max, dtype=float)
         self._two_a = 2.0 * self._a_max
-        self._limits: dict[float, tuple[np.ndarray, ...]] = {}
+        self._limits_h = math.nan  # the substep length `_limits` holds
+        self._limits: tuple[np.ndarray, ...] = ()
         self._gain = config.gain_per_s
         self._max_h = config.max_substep_s
         self.lower = np.asarray(lower, dtype=float)
@@ -58,10 +59,11 @@ class JointServo:
             return
         n = max(1, math.ceil(dt / self._max_h - 1e-9))
         h = dt / n
-        limits = self._limits.get(h)
-        if limits is None:  # per substep length (a world steps at one or two): dv_max, −dv_max, dv_max/2, (dv_max/2)²
+        if h != self._limits_h:  # per substep length: dv_max, −dv_max, dv_max/2, (dv_max/2)²; only the last one is
+            # kept, as a live world's steps all differ (a dict of them grew by ~0.18 MB/s in every live run)
             dv_max = self._a_max * h
-            limits = self._limits[h] = (dv_max, -dv_max, 0.5 * dv_max, 0.25 * dv_max * dv_max)
+            self._limits_h, self._limits = h, (dv_max, -dv_max, 0.5 * dv_max, 0.25 * dv_max * dv_max)
+        limits = self._limits
         for _ in range(n):
             self._substep(h, *limits)
 

@@ -215,3 +215,25 @@ def test_world_config_refuses_an_unstable_servo_and_unknown_pairs():
         msgspec.convert({**msgspec.to_builtins(CONFIG.slave), "max_substep_s": 0.05}, ServoConfig)
     with pytest.raises(ConfigError, match="pairs"):
         load_world_config(overrides=["pairs.middle.base_xyz_m=[0.0, 0.0, 0.0]", "pairs.middle.base_yaw_deg=0.0"])
+
+
+def test_a_live_worlds_jittered_steps_keep_its_memory_flat(world_template):
+    # live, every step's length differs (the timer's jitter); what the servos keep per step length must not grow
+    import tracemalloc
+
+    world = fresh_world(world_template)
+    rng = np.random.default_rng(3)
+    tracemalloc.start()
+    try:
+        for dt in rng.uniform(0.008, 0.012, 500):
+            world.slaves["left"].command(READY + rng.normal(0.0, 0.05, 6))
+            world.step(float(dt))
+        before = tracemalloc.take_snapshot()
+        for dt in rng.uniform(0.008, 0.012, 4000):
+            world.slaves["left"].command(READY + rng.normal(0.0, 0.05, 6))
+            world.step(float(dt))
+        after = tracemalloc.take_snapshot()
+    finally:
+        tracemalloc.stop()
+    grown = sum(s.size_diff for s in after.compare_to(before, "filename") if s.size_diff > 0)
+    assert grown < 64 * 1024, f"{grown} bytes more after 4,000 jittered steps"
