@@ -73,27 +73,14 @@ class Simulator(Service):
         self._pubs: dict[str, Any] = {}
         site = ctx.site
         ctx.subscribe(keys.sim_arm_target(site, "*", "*"), JointCommand, self.on_target, mode=Mode.FIFO, capacity=512)
-        ctx.subscribe(
-            keys.assist_episode(site, "*"),
-            AssistEvent,
-            lambda k, m: self.session.on_assist_event(m),
-            mode=Mode.FIFO,
-            capacity=64,
+        inputs = (  # what the session hears from the rest of the system (self.session is replaced on a repeat)
+            (keys.assist_episode(site, "*"), AssistEvent, "on_assist_event"),
+            (keys.control_mode(site, "*"), ControlMode, "on_control_mode"),
+            (keys.operator_display(site), DisplayMessage, "on_display"),
         )
-        ctx.subscribe(
-            keys.control_mode(site, "*"),
-            ControlMode,
-            lambda k, m: self.session.on_control_mode(m),
-            mode=Mode.FIFO,
-            capacity=64,
-        )
-        ctx.subscribe(
-            keys.operator_display(site),
-            DisplayMessage,
-            lambda k, m: self.session.on_display(m),
-            mode=Mode.FIFO,
-            capacity=64,
-        )
+        for key, schema, method in inputs:
+            handler = lambda _k, m, method=method: getattr(self.session, method)(m)  # noqa: E731
+            ctx.subscribe(key, schema, handler, mode=Mode.FIFO, capacity=64)
         ctx.every(1.0 / cfg.physics_hz, self.tick)
 
     def on_target(self, key: str, cmd: JointCommand) -> None:
