@@ -87,7 +87,8 @@ class ApproachPlanner:
             return refusal
         q_goal = self._top_down_goal(p_tcp, q0, yaw)
         lowest = p_o[2] + self.limits.min_approach_clearance
-        if q_goal is None and self.limits.min_approach_clearance > 0 and p_tcp[2] > lowest:
+        lowerable = self.limits.min_approach_clearance > 0 and p_tcp[2] > lowest
+        if q_goal is None and lowerable:
             for z in np.arange(p_tcp[2] - APPROACH_STEP_M, lowest - 1e-9, -APPROACH_STEP_M):
                 lowered = np.array([p_tcp[0], p_tcp[1], z])
                 if (
@@ -98,11 +99,7 @@ class ApproachPlanner:
                     break
         if q_goal is None:
             yaw_text = "free yaw" if yaw is None else f"yaw {yaw:.3f} rad or that + π"
-            lowered = (
-                f", nor down to z = {lowest:.3f} m"
-                if self.limits.min_approach_clearance > 0 and p_tcp[2] > lowest
-                else ""
-            )
+            lowered = f", nor down to z = {lowest:.3f} m" if lowerable else ""
             return PlanRefusal(
                 RefusalReason.NO_IK,
                 f"no top-down IK solution within the joint limits for TCP target {_xyz(p_tcp)} m ({yaw_text}){lowered}",

@@ -17,7 +17,7 @@ from common.runtime import Service, ServiceContext
 from services.perception.cache import TargetCache
 from services.perception.calibration import calibration_path, load_calibration
 from services.perception.detectors import make_detector
-from services.perception.geometry import Intrinsics
+from services.perception.geometry import Intrinsics, depth_at, project
 from services.perception.localizer import Localizer
 from services.perception.sources import CameraSourceConfig, RgbdSource, make_source
 
@@ -129,14 +129,12 @@ class Perception(Service):
 
 def covered(p_camera: np.ndarray, depth: np.ndarray, depth_scale: float, intr: Intrinsics, margin_m: float) -> bool:
     """Whether the depth image shows something at least `margin_m` nearer than the object at its place (the
-    median of the valid depth in a 5×5 window about its projection)."""
-    x, y, z = (float(v) for v in p_camera)
-    if z <= 0.0:
+    median of the valid depth in a 5×5 window about its projection; the lens model moves that by far less)."""
+    if p_camera[2] <= 0.0:
         return False
-    u, v = round(intr.fx * x / z + intr.ppx), round(intr.fy * y / z + intr.ppy)
-    h, w = depth.shape
-    window = depth[max(0, v - 2) : min(h, v + 3), max(0, u - 2) : min(w, u + 3)]
-    valid = window[window > 0]
-    if not 0 <= u < w or not 0 <= v < h or valid.size == 0:
+    pinhole = msgspec.structs.replace(intr, model="none") if intr.distorted else intr
+    u, v = project(p_camera, pinhole)
+    if not (0 <= u < depth.shape[1] and 0 <= v < depth.shape[0]):
         return False
-    return float(np.median(valid)) * depth_scale < z - margin_m
+    there = depth_at(depth, depth_scale, box=(u - 2.0, v - 2.0, 5.0, 5.0), core_frac=1.0, min_valid=1)
+    return there is not None and there < p_camera[2] - margin_m
