@@ -25,7 +25,7 @@ from sim.camera.rgbd import RgbdCamera
 from sim.face_render import render_face
 from sim.links import PolarLink, RadarLink
 from sim.operator.affect import AffectContext, AffectProcess
-from sim.operator.config import load_operator_config
+from sim.operator.config import OperatorConfig, load_operator_config
 from sim.operator.face import FaceDriver
 from sim.operator.fatigue import Fatigue
 from sim.operator.hands import HandsPlanner, Reach
@@ -49,7 +49,8 @@ MASTER_IDLE_S = 0.3  # no master target for this long: the assist is over, the m
 
 @dataclass
 class SessionPlan:
-    """Who, which group, which trials, and the rates of everything the simulator emits."""
+    """Who, which group, which trials, and the rates of everything the simulator emits (a rate of 0 switches
+    that stream off)."""
 
     site: str
     participant: str = "p01"
@@ -80,9 +81,12 @@ class SessionPlan:
 
 
 class SimSession:
-    """Steps one participant's session forward; outputs are (key, message) pairs to publish."""
+    """Steps one participant's session forward; outputs are (key, message) pairs to publish.
 
-    def __init__(self, plan: SessionPlan, t0_ns: int):
+    `operator` replaces the operator model of sim/config/operator.toml (a calibration run tries other values).
+    """
+
+    def __init__(self, plan: SessionPlan, t0_ns: int, operator: OperatorConfig | None = None):
         self.plan = plan
         idx = int("".join(ch for ch in plan.participant if ch.isdigit()) or 0)
         # one stream per part, so that (say) the face camera's rate never changes what the hands do
@@ -91,7 +95,7 @@ class SimSession:
         self.rng = rng[0]  # traits, trials, affect, annotations
         self.world = World(load_world_config())
         self.tasks_cfg = load_tasks_config()
-        self.op_cfg = load_operator_config()
+        self.op_cfg = operator or load_operator_config()
         self.traits = with_traits(sample_traits(self.rng, plan.participant, self.op_cfg.population), plan.traits)
         self.fatigue = Fatigue(self.traits.fatigability, self.op_cfg.fatigue)
         self.hands = HandsPlanner(self.traits, rng[1], self.op_cfg.hands, self.op_cfg.errors, self.world.kinematics)
@@ -366,6 +370,8 @@ class SimSession:
 
     # sensors and cameras
     def _due(self, name: str, rate_hz: float, t_ns: int) -> bool:
+        if rate_hz <= 0:
+            return False  # a stream switched off (a calibration run needs neither cameras nor signals)
         if t_ns - self._last[name] >= NS_PER_S / rate_hz - 1:
             self._last[name] = t_ns
             return True

@@ -16,25 +16,34 @@ of sim/annotation.py are flagged and annotated, and the proportions are computed
 (participant, task, trial, 5 % progress bin) cell, the share of each category among the cell's annotations,
 then the mean over non-empty cells.
 
-Result (`python -m sim.operator.calibrate --participants 10 --seed 1`, the defaults in operator.toml):
+Two ways to run it. The world-free harness above takes a second and shows the shape of the process (the
+phases, the task-2 peak, what assistance does). `--world` runs group A in the simulator itself
+(`simulate_in_world`: the world, the operator's reaches and errors, the same participants and seeds as
+`asa sim study`), which is what a study measures: its trials last what the simulated hands take, not the
+stage times of [calibration.tasks]. The defaults are tuned against `--world`.
 
-    group  productive  neutral  adverse   (paper Table II)     adverse T1 / T2 / T3
-    A      58.7        28.8     12.5      56.7 / 29.9 / 13.4   6.9 / 17.9 / 12.7
-    B      67.9        21.1     11.0      71.4 / 19.6 /  9.0   7.0 / 16.1 /  9.8
-    C      65.8        24.5      9.7      79.2 /  9.9 / 11.0   7.7 / 12.3 /  9.3
+Result with the defaults in operator.toml, `python -m sim.operator.calibrate --world --participants 10 --jobs 2
+--seed S` (about a minute on 2 cores):
 
-Over seeds 1–20 (10 participants each) group A averages 56.9 / 29.8 / 13.2 (productive 53.1–60.6, neutral
-26.0–33.6, adverse 10.8–16.6) and task 2 is the most adverse in every seed (T1 8.6, T2 19.5, T3 11.6 on
-average). Group A trials last 88 s (T1), 138 s (T2; 28 % reach the 180 s limit of sim/config/tasks.toml) and
-110 s (T3) on average, with 1.5, 3.2 and 1.5 errors per trial.
-What the tuning set: the phase weights (start → neutral 3.0 until 15 % progress, middle → focused 1.1,
-release → neutral 3.0 from 80 %) and the neutral dwell (12 s) fix the neutral share; the adverse base logits
-(−3.2 stressed / frustrated) and the precision weights (1.7 / 1.3, times difficulty 0.3 / 1.0 / 0.7 for
-tasks 1–3, over skill) fix the adverse share and its task-2 peak; the stage times fix the trial durations.
-Assistance raises the productive share and lowers the neutral share (B 67.2 / 21.9 / 10.9 and C 66.2 / 24.7 /
-9.1 on average over the same seeds), in the paper's direction but less strongly: the harness keeps each
-trial's neutral start and release, which assistance does not reach, and group C's oracle trigger fires only
-on spells that last `detect_s`.
+    seed  productive  neutral  adverse   adverse T1 / T2 / T3   trial s T1 / T2 / T3
+    1     58.1        29.5     12.4      8.4 / 16.7 / 12.2      95 / 143 / 77
+    2     57.3        28.9     13.8      9.5 / 19.0 / 13.0      72 / 135 / 73
+    3     57.7        27.5     14.7      11.3 / 17.4 / 15.5     78 / 140 / 76
+    paper 56.7        29.9     13.4      (Table II, row A)
+
+Task 2 is the most adverse in every seed. Before this tuning (adverse base logits −3.2, neutral dwell 12 s,
+start weight 3.0, set against the harness alone) the world gave 59.9 / 32.6 / 7.5 on seed 1, and the full
+30-participant study's group A 57.0 / 34.4 / 8.6: the harness's task model is slower and errs more than the
+simulated hands, so its adverse share had run high. What the tuning set: the phase weights (start → neutral
+2.7 until 15 % progress, middle → focused 1.1, release → neutral 3.0 from 80 %) and the neutral dwell (9 s) fix
+the neutral share; the adverse base logits (−2.4 stressed / frustrated) and the precision weights (1.7 / 1.3,
+times difficulty 0.3 / 1.0 / 0.7 for tasks 1–3, over skill) fix the adverse share and its task-2 peak.
+
+The harness with the same defaults (`python -m sim.operator.calibrate --participants 10 --seed 1`) gives A
+56.5 / 26.9 / 16.6, B 65.8 / 19.2 / 15.0, C 66.9 / 21.0 / 12.1 (paper B 71.4 / 19.6 / 9.0, C 79.2 / 9.9 /
+11.0): assistance raises the productive share and lowers the neutral share, in the paper's direction but less
+strongly, as the harness keeps each trial's neutral start and release, which assistance does not reach, and
+group C's oracle trigger fires only on spells that last `detect_s`.
 """
 
 from __future__ import annotations
@@ -252,6 +261,83 @@ def durations_of(logs: Sequence[TrialLog]) -> dict[tuple[str, int, int], float]:
     return {(log.participant, log.task, log.trial): log.duration_s for log in logs}
 
 
+WORLD_PHYSICS_HZ = 50.0  # the batch study's physics rate (sim/study.py)
+WORLD_REST_S = 2.0  # and its rest between trials
+
+
+def world_participants(participants: int) -> list[str]:
+    """Group A's participants of `asa sim study` with 3 × `participants` people: P01, P04, P07, …"""
+    return [f"P{3 * i + 1:02d}" for i in range(participants)]
+
+
+def simulate_in_world(
+    participant: str, seed: int, config: OperatorConfig, tasks: Sequence[int] = TASKS, trials: int = len(TRIALS)
+) -> tuple[dict[tuple[str, int, int], float], list[AnnotationRow]]:
+    """One group-A participant in the simulator itself (sim/session.py): the world, the operator's reaches and
+    errors, the affect process and the annotations as the batch study has them, with the same seed. Group A is
+    never assisted, so nothing the services do reaches the operator: the slaves follow their masters directly,
+    and cameras and signals are off. Returns (participant, task, trial) → duration and the annotation rows."""
+    from common.messages import JointCommand, TaskEvent
+    from sim.session import SessionPlan, SimSession
+
+    plan = SessionPlan(
+        site="calibration", participant=participant, group="A", seed=seed, tasks=tuple(tasks),
+        trials_per_task=trials, rest_s=WORLD_REST_S, signal_hz=0.0, camera_hz=0.0, face_hz=0.0, arm_state_hz=0.0,
+    )  # fmt: skip
+    t = t0 = 0
+    session = SimSession(plan, t0, operator=config)
+    dt = round(1e9 / WORLD_PHYSICS_HZ)
+    limit = t0 + len(plan.tasks) * trials * (max(task.timeout_s for task in session.tasks_cfg.tasks) + 30.0) * 1e9
+    started: dict[tuple[int, int], int] = {}
+    durations: dict[tuple[str, int, int], float] = {}
+    while not session.done and t < limit:
+        t += dt
+        for pair, master in session.world.masters.items():
+            cmd = JointCommand(t_ns=t, pair=pair, role="slave", q=master.q.tolist(), gripper_m=master.gripper_m)
+            session.on_joint_command("slave", cmd)
+        for _key, msg in session.step(t):
+            if isinstance(msg, TaskEvent) and msg.kind == "start":
+                started[(msg.task, msg.trial)] = t
+            elif isinstance(msg, TaskEvent) and msg.kind == "end":
+                durations[(participant, msg.task, msg.trial)] = (t - started[(msg.task, msg.trial)]) / 1e9
+    rows = [AnnotationRow(a.participant, a.group, a.task, a.trial, a.t_s, a.state) for a in session.annotations]
+    return durations, rows
+
+
+def _world_job(job: tuple[str, int, OperatorConfig]) -> tuple[dict[tuple[str, int, int], float], list[AnnotationRow]]:
+    return simulate_in_world(*job)
+
+
+def simulate_group_in_world(
+    participants: int, seed: int, config: OperatorConfig, jobs: int = 1
+) -> tuple[dict[tuple[str, int, int], float], list[AnnotationRow]]:
+    """`simulate_in_world` for group A's participants (`world_participants`), `jobs` at a time."""
+    work = [(p, seed, config) for p in world_participants(participants)]
+    if jobs > 1:
+        import multiprocessing
+
+        with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+            results = pool.map(_world_job, work)
+    else:
+        results = [_world_job(job) for job in work]
+    durations: dict[tuple[str, int, int], float] = {}
+    rows: list[AnnotationRow] = []
+    for d, r in results:
+        durations.update(d)
+        rows.extend(r)
+    return durations, rows
+
+
+def _print_shares(group: str, rows: Sequence[AnnotationRow], durations: dict[tuple[str, int, int], float]) -> None:
+    s = category_shares(rows, durations)
+    per_task = [category_shares(rows, durations, task)["adverse"] for task in TASKS]
+    paper = " / ".join(f"{v:.1f}" for v in PAPER_TABLE_II[group])
+    print(
+        f"{group:5}  {s['productive']:10.1f}  {s['neutral']:7.1f}  {s['adverse']:7.1f}   ({paper})"
+        f"   {per_task[0]:.1f} / {per_task[1]:.1f} / {per_task[2]:.1f}"
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sim.operator.calibrate", description=__doc__.split("\n")[0])
     parser.add_argument("--participants", type=int, default=10, help="participants per group")
@@ -259,19 +345,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--groups", nargs="+", default=list(GROUPS), choices=GROUPS)
     parser.add_argument("--config", default=None, help="operator TOML (default sim/config/operator.toml)")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE", help="override")
+    parser.add_argument(
+        "--world", action="store_true", help="group A in the simulator itself, as `asa sim study` runs it (slower)"
+    )
+    parser.add_argument("--jobs", type=int, default=1, help="parallel participants (--world)")
     args = parser.parse_args(argv)
     config = load_operator_config(args.config, args.set)
     print("group  productive  neutral  adverse   (paper)      adverse T1 / T2 / T3")
+    if args.world:
+        durations, rows = simulate_group_in_world(args.participants, args.seed, config, args.jobs)
+        _print_shares("A", rows, durations)
+        by_task = {t: [v for (_, task, _), v in durations.items() if task == t] for t in TASKS}
+        print("trial duration (s) T1 / T2 / T3: " + " / ".join(f"{np.mean(v):.0f}" for v in by_task.values()))
+        return 0
     for group in args.groups:
         logs, rows = simulate_group(group, args.participants, args.seed, config)
-        durations = durations_of(logs)
-        s = category_shares(rows, durations)
-        per_task = [category_shares(rows, durations, task)["adverse"] for task in TASKS]
-        paper = " / ".join(f"{v:.1f}" for v in PAPER_TABLE_II[group])
-        print(
-            f"{group:5}  {s['productive']:10.1f}  {s['neutral']:7.1f}  {s['adverse']:7.1f}   ({paper})"
-            f"   {per_task[0]:.1f} / {per_task[1]:.1f} / {per_task[2]:.1f}"
-        )
+        _print_shares(group, rows, durations_of(logs))
     return 0
 
 

@@ -14,6 +14,8 @@ from sim.operator.calibrate import (
     durations_of,
     main,
     simulate_group,
+    simulate_in_world,
+    world_participants,
 )
 from sim.operator.config import load_operator_config
 
@@ -85,3 +87,20 @@ def test_command_line_prints_the_proportions(capsys):
     assert main(["--participants", "2", "--seed", "1", "--groups", "A"]) == 0
     out = capsys.readouterr().out
     assert out.splitlines()[0].startswith("group") and out.splitlines()[1].startswith("A")
+
+
+def test_world_participants_are_group_a_of_the_batch_study():
+    from sim.study import participants
+
+    assert world_participants(10) == [p for p, g in participants(30) if g == "A"]
+
+
+def test_world_run_annotates_the_simulated_trial_within_its_duration():
+    durations, rows = simulate_in_world("P01", 1, CONFIG, tasks=(1,), trials=1)
+    assert list(durations) == [("P01", 1, 1)]
+    duration = durations[("P01", 1, 1)]
+    assert 10.0 < duration <= 180.5  # the task's time limit
+    assert len(rows) >= 5
+    assert {(r.participant, r.group, r.task, r.trial) for r in rows} == {("P01", "A", 1, 1)}
+    assert all(0.0 <= r.t_s <= duration + 1e-6 for r in rows)
+    assert sum(category_shares(rows, durations).values()) == pytest.approx(100.0)
