@@ -41,6 +41,7 @@ class SimConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_fields=
     lead_in_s: float = 1.0  # rest before the first trial (the neutral-state baseline)
     traits: dict[str, float] = msgspec.field(default_factory=dict)  # fixed operator traits by name
     physics_hz: float = 100.0
+    signal_hz: float = 10.0  # the forearm and radar signals are synthesised in chunks of 1/signal_hz
     camera_hz: float = 15.0
     face_hz: float = 10.0
     arm_state_hz: float = 100.0
@@ -53,8 +54,9 @@ class SimConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_fields=
 def session_plan(cfg: SimConfig, site: str) -> SessionPlan:
     return SessionPlan(
         site=site, participant=cfg.participant, group=cfg.group, seed=cfg.seed, tasks=tuple(cfg.tasks),
-        trials_per_task=cfg.trials_per_task, rest_s=cfg.rest_s, camera_hz=cfg.camera_hz, face_hz=cfg.face_hz,
-        arm_state_hz=cfg.arm_state_hz, frames=cfg.frames, lead_in_s=cfg.lead_in_s, traits=dict(cfg.traits),
+        trials_per_task=cfg.trials_per_task, rest_s=cfg.rest_s, signal_hz=cfg.signal_hz, camera_hz=cfg.camera_hz,
+        face_hz=cfg.face_hz, arm_state_hz=cfg.arm_state_hz, frames=cfg.frames, lead_in_s=cfg.lead_in_s,
+        traits=dict(cfg.traits),
         scripted_states=[(s.from_s, s.to_s, s.state) for s in cfg.scripted_states],
         faults=[(f.from_s, f.to_s, f.device, f.fault) for f in cfg.faults],
     )  # fmt: skip

@@ -45,8 +45,13 @@ from sim.stack import Stack
 # Batch rates: what the study needs, not what the live demo shows (perception only matters for assists,
 # and its targets stay fresh at a few frames per second).
 # The world and the control loop at 50 Hz (a human's hand motion and a teleoperation relay are well inside it;
-# the relay's step limit doubles with the period, so the same 3 rad/s).
-BATCH_SIM = ["camera_hz=4.0", "face_hz=5.0", "physics_hz=50.0", "arm_state_hz=50.0", "rest_s=2.0", "repeat=false"]
+# the relay's step limit doubles with the period, so the same 3 rad/s). The signals are synthesised in 0.2 s
+# chunks: the PMD frames on the bus are the same (a frame is 10–12 samples, whatever the chunk), and the
+# physiology's drive is exact for any step (exponential lags).
+BATCH_SIM = [
+    "camera_hz=4.0", "face_hz=5.0", "physics_hz=50.0", "arm_state_hz=50.0", "signal_hz=5.0", "rest_s=2.0",
+    "repeat=false",
+]  # fmt: skip
 BATCH_ARM = ["control.rate_hz=50.0", "control.state_publish_hz=20.0", "relay.max_step_rad=0.06"]
 
 
