@@ -311,8 +311,11 @@ class SimSession:
                 if item.kind in goal.accepts and item.pair in PAIRS and item.pair != pending.pair:
                     guest = trial.objects[item.name]
                     entry_dz = self.tasks_cfg.kinds[guest.kind].grasp_height_m - guest.height / 2
-                    clearance = self.op_cfg.hands.min_clearance_m
-                    return hold_point(self.world, obj, pending.pair, item.pair, pick_p, lift_m, entry_dz, clearance)
+                    hands = self.op_cfg.hands
+                    return hold_point(
+                        self.world, obj, pending.pair, item.pair, pick_p, lift_m, entry_dz, hands.min_clearance_m,
+                        hands.offer_clearance_m,
+                    )  # fmt: skip
         return pick_p + np.array([0.0, 0.0, lift_m])
 
     def _release_idle_masters(self) -> None:

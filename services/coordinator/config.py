@@ -104,7 +104,7 @@ def _paper_tasks() -> list[TaskOffsets]:
             task=2,
             name="test tubes into the rack",
             approach_offset=(0.0, 0.0, 0.03),
-            objects={"tube_rack": (0.0, 0.0, 0.03)},
+            objects={"tube_rack": (0.0, 0.0, 0.03), "test_tube": (0.0, 0.0, -0.03)},
         ),
         TaskOffsets(
             task=3,

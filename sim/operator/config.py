@@ -206,6 +206,7 @@ class HandsConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     rest_q: list[float]
     clearance_m: Positive  # approach and carry height above the pick and place points
     min_clearance_m: Positive  # lowest clearance tried when the arm cannot reach the higher one
+    offer_clearance_m: NonNegative  # a held-up host's middle: the other slave reaches this far above its top
     open_m: NonNegative  # gripper opening before a grasp
     closed_m: NonNegative  # commanded opening once closed on an object
     grip_s: Positive  # duration of opening or closing the gripper

@@ -30,7 +30,8 @@ def test_object_instances_use_their_class_offset_and_unknown_objects_the_task_of
     task2 = CoordinatorConfig().task_offsets(2)
     assert task2.offset_for("tube_rack") == (0.0, 0.0, 0.03)
     assert task2.offset_for("tube_rack_1") == (0.0, 0.0, 0.03)
-    assert task2.offset_for("test_tube_4") == (0.0, 0.0, 0.03)
+    assert task2.offset_for("test_tube_4") == (0.0, 0.0, -0.03)  # an upright tube: fingers around its top
+    assert task2.offset_for("funnel") == (0.0, 0.0, 0.03)
 
 
 def test_participant_policy_overrides_the_group_policy():
