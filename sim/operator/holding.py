@@ -24,6 +24,7 @@ from sim.world import Pair, World, apply_pose, invert_pose
 STEP_M = 0.02  # spacing of the candidate hold points along the way to the table's centre line
 MAX_SHIFT_M = 0.30
 MAX_BACK_M = 0.08  # and towards the arms' bases, where the top-down workspace reaches higher
+AIM_SLACK_M = 0.01  # the hand holds the tube within millimetres of the point: the middle is checked this higher
 
 
 def hold_point(
@@ -77,7 +78,7 @@ def hold_point(
         release = world.to_base(other, opening)
         if (q_other := kin.ik_top_down(release, seed)) is None or kin.ik_top_down(release + up, q_other) is None:
             continue
-        middle = world.to_base(other, base + np.array([0.0, 0.0, obj.height + offer_m]))
+        middle = world.to_base(other, base + np.array([0.0, 0.0, obj.height + offer_m + AIM_SLACK_M]))
         if offer_m <= 0 or kin.ik_top_down(middle, q_other) is not None:
             return candidate
         fallback = candidate if fallback is None else fallback

@@ -207,3 +207,31 @@ def test_a_master_moved_before_the_relay_engaged_is_brought_back_to_its_slave_wh
     run(4.0)
     assert float(np.max(np.abs(s.world.masters["right"].q - s.world.slaves["right"].q))) < 0.1
     assert float(np.max(np.abs(s.world.masters["left"].q - s.world.slaves["left"].q))) > 0.5  # not asked: left as is
+
+
+def test_task_3_tube_is_held_where_the_other_slave_reaches_above_its_middle():
+    # P18 of seed 1's study: the tube lies far out on the left; lifted only towards the centre line, its opening
+    # was in the right slave's reach but not its middle, where perception sees it and an assist goes
+    plan = SessionPlan(
+        site="t", participant="P18", group="C", seed=1, tasks=(3,), trials_per_task=1, camera_hz=0, face_hz=0
+    )
+    s = SimSession(plan, T0)
+    t = T0
+
+    def step() -> list[TaskEvent]:
+        nonlocal t
+        t += 20_000_000
+        for pair in ("left", "right"):
+            m = s.world.masters[pair]
+            cmd = JointCommand(t_ns=t, pair=pair, role="slave", q=list(m.q), gripper_m=m.gripper_m)
+            s.on_joint_command("slave", cmd)
+        return [m for _, m in s.step(t) if isinstance(m, TaskEvent)]
+
+    while not any(e.subgoal.startswith("lift") and e.detail == "achieved" for e in step()):
+        assert t < T0 + 120 * NS_PER_S, "the tube was never lifted"
+    for _ in range(750):  # the lift counts on the way up; 15 s later the hand holds the tube where it offers it
+        step()
+    tube = s.trial.objects["test_tube"]
+    assert tube.holder == "left"
+    above = s.world.to_base("right", tube.base + np.array([0.0, 0.0, tube.height + s.op_cfg.hands.offer_clearance_m]))
+    assert s.world.kinematics.ik_top_down(above, np.asarray(s.world.config.home_q, float)) is not None
