@@ -250,6 +250,8 @@ class SimSession:
 
     def _plan_reaches(self, t_s: float, difficulty: float) -> None:
         pending = self.trial.pending if self.trial else None
+        if pending is not None:
+            self._withdraw_idle(pending.pair, t_s)
         if pending is None or pending.pair in self._assists or self.hands.busy(pending.pair, t_s):
             return
         if pending.pair in self._aligning:
@@ -265,6 +267,18 @@ class SimSession:
             self.hands.plan(t_s, reach, difficulty=difficulty, adverse=adverse, fatigue=self.fatigue.level)
         except ValueError:
             self.hands.go_rest(t_s, pending.pair)  # an unreachable aim: the hand pulls back and tries again
+
+    def _withdraw_idle(self, working: str, t_s: float) -> None:
+        """While one hand works, the other goes back to rest from where its last reach left it (over the cup it
+        put a block in, say, hiding it from the camera and in the working arm's way), unless it holds something
+        (T3's tube) or the robot drives it."""
+        assert self.trial is not None
+        holders = {o.holder for o in self.trial.objects.values()}
+        for pair in PAIRS:
+            if pair == working or pair in holders or pair in self._assists or pair in self._aligning:
+                continue
+            if self.hands.parked(pair, t_s):
+                self.hands.go_rest(t_s, pair)
 
     def _reach(self, pending: Subgoal) -> Reach | None:
         trial = self.trial

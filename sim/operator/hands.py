@@ -143,6 +143,11 @@ class HandsPlanner:
         """Whether the pair's current plan is still moving at `t_s`."""
         return t_s < self._tracks[pair].t_end_s
 
+    def parked(self, pair: str, t_s: float) -> bool:
+        """Whether the pair's plan is done and left the hand where its work ended, not at rest."""
+        track = self._tracks[pair]
+        return t_s >= track.t_end_s and track.segments[-1].label != "rest"
+
     def pose(self, pair: str, t_s: float) -> np.ndarray:
         """The planned pose vector (6 joints + gripper) without noise."""
         return self._tracks[pair].at(t_s)[0]
