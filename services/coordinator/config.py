@@ -72,6 +72,10 @@ class TaskOffsets(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
     name: str = ""
     approach_offset: Offset
     objects: dict[str, tuple[float, float, float]] = msgspec.field(default_factory=dict)
+    # an offset that points down into an object (an upright tube: the fingers round its top) stops with the TCP
+    # this high in the base frame (the table at z = 0): the same tube lying on the table is approached from
+    # just above it, not from inside the table
+    min_tcp_z_m: Annotated[float, msgspec.Meta(ge=0.0, le=OFFSET_LIMIT_M)] = 0.02
 
     def __post_init__(self) -> None:
         for name, offset in self.objects.items():  # checked here, so that the error names the object
@@ -89,6 +93,15 @@ class TaskOffsets(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
             if name in self.objects:
                 return self.objects[name]
         return self.approach_offset
+
+
+def floored_offset(
+    offset: tuple[float, float, float], min_tcp_z_m: float, object_z_m: float
+) -> tuple[float, float, float]:
+    """A downward offset (into the object) stopped where the TCP would go below `min_tcp_z_m` for an object
+    localized at height `object_z_m` (base frame); other offsets as they are."""
+    dx, dy, dz = offset
+    return (dx, dy, max(dz, min_tcp_z_m - object_z_m)) if dz < 0.0 else (dx, dy, dz)
 
 
 def _paper_tasks() -> list[TaskOffsets]:

@@ -24,6 +24,7 @@ class AssistEpisode:
     trigger_t_ns: int
     p_adverse: float | None = None
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    min_tcp_z_m: float = 0.0  # a downward offset stops with the TCP this high (config.floored_offset)
     state: str = "triggered"
     requested_t_ns: int = 0
     accepted_t_ns: int = 0

@@ -22,7 +22,7 @@ from typing import Literal
 from common import keys
 from common.labels import PAIRS
 from common.messages import AssistEvent, AssistRequest, DisplayMessage, OperatorStop, TargetQuery, TargetReply
-from services.coordinator.config import CoordinatorConfig, TaskOffsets
+from services.coordinator.config import CoordinatorConfig, TaskOffsets, floored_offset
 from services.coordinator.episode import AssistEpisode
 from services.coordinator.policies import AssistCue
 from services.coordinator.trial import TrialContext
@@ -61,7 +61,7 @@ class EpisodeLifecycle:
         if refusal is not None or task is None:
             self.outcomes["refused"] += 1
             return [*out, ep.event("refused", refusal or "no approach offset", now_ns)]
-        ep.offset = task.offset_for(ep.object_name)
+        ep.offset, ep.min_tcp_z_m = task.offset_for(ep.object_name), task.min_tcp_z_m
         self.open[ep.pair] = ep
         limit = self.limits.target_max_age_s
         return [*out, TargetQuery(t_ns=now_ns, object_name=ep.object_name, pair=ep.pair, max_age_s=limit)]
@@ -108,6 +108,7 @@ class EpisodeLifecycle:
         return self._finish(ep, "refused", refusal, now_ns)
 
     def _request(self, ep: AssistEpisode, reply: TargetReply, now_ns: int) -> list[Effect]:
+        ep.offset = floored_offset(ep.offset, ep.min_tcp_z_m, float(reply.p_base[2]))
         request = AssistRequest(
             t_ns=now_ns,
             episode_id=ep.episode_id,

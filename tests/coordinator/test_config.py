@@ -34,6 +34,15 @@ def test_object_instances_use_their_class_offset_and_unknown_objects_the_task_of
     assert task2.offset_for("funnel") == (0.0, 0.0, 0.03)
 
 
+def test_a_downward_offset_stops_at_the_tcp_floor_and_others_are_left_alone():
+    from services.coordinator.config import floored_offset
+
+    assert floored_offset((0.0, 0.0, -0.03), 0.02, 0.105) == pytest.approx((0.0, 0.0, -0.03))  # upright tube
+    assert floored_offset((0.0, 0.0, -0.03), 0.02, 0.016) == pytest.approx((0.0, 0.0, 0.004))  # lying tube
+    assert floored_offset((0.01, 0.0, 0.03), 0.02, 0.0) == (0.01, 0.0, 0.03)
+    assert CoordinatorConfig().task_offsets(2).min_tcp_z_m == 0.02
+
+
 def test_participant_policy_overrides_the_group_policy():
     cfg = load_config(DEPLOY, CoordinatorConfig, ["participants.P07='manual'"])
     assert cfg.policy_for("P07", "C") == "manual"

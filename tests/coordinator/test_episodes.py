@@ -51,6 +51,18 @@ def test_assist_request_carries_fresh_target_offset_of_the_object_class_and_medi
     assert (query.object_name, query.pair, query.max_age_s) == ("pink_cup", "right", 0.5)
 
 
+@pytest.mark.parametrize(("top_z", "dz"), [(0.105, -0.03), (0.016, 0.004)])
+def test_tube_approach_goes_round_an_upright_tube_and_stops_above_a_lying_one(top_z, dz):
+    rig = CoordinatorRig()
+    rig.task_id = 2
+    rig.start_trial("test_tube_2", "left")
+    rig.perception.position = [0.26, 0.1, top_z]
+    rig.adverse()
+    [req] = rig.requests
+    assert req.approach_offset == pytest.approx([0.0, 0.0, dz])  # the TCP at top − 3 cm, and never below 2 cm
+    assert req.p_object[2] + req.approach_offset[2] >= 0.02 - 1e-12
+
+
 def test_operator_display_is_told_with_a_vibration_when_the_pair_is_taken_and_given_back(rig):
     rig.arm.script = [("accepted", "", 0.0), ("completed", "", 0.3)]
     rig.adverse()
