@@ -278,7 +278,7 @@ class SimSession:
             if pair == working or pair in holders or pair in self._assists or pair in self._aligning:
                 continue
             if self.hands.parked(pair, t_s):
-                self.hands.go_rest(t_s, pair)
+                self.hands.go_rest(t_s, pair, keep_grip=True)
 
     def _reach(self, pending: Subgoal) -> Reach | None:
         trial = self.trial
@@ -295,7 +295,7 @@ class SimSession:
             # an item held up rather than put somewhere (T3's tube): grasp it and raise it in one reach, to where
             # the other pair reaches what it hosts
             place_p = self._hold_point(pending, obj, pick_p, self.tasks_cfg.grasp.lift_height_m + 0.02)
-            return Reach(pair=pair, pick_p=pick_p, place_p=place_p, release=False)
+            return Reach(pair=pair, pick_p=pick_p, place_p=place_p, release=False, held=obj.status == "held")
         goal = pending.goal or next((g.name for g in trial.spec.goals if obj.kind in g.accepts), "")
         if not goal:
             return None
@@ -312,6 +312,7 @@ class SimSession:
             pick_p=pick_p,
             place_p=self.world.to_base(pair, place_world),
             place_tolerance_m=spec.tolerance_xy_m,
+            held=obj.status == "held",
         )
 
     def _hold_point(self, pending: Subgoal, obj: TaskObject, pick_p: np.ndarray, lift_m: float) -> np.ndarray:

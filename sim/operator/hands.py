@@ -46,14 +46,16 @@ class Reach:
     """A pick-and-place sub-goal as the operator sees it, in the pair's base frame (m).
 
     `pick_p` and `place_p` are the TCP points where the fingers close and open; with `release=False` the
-    object is held at `place_p` (the holding arm of task 3). `tolerance_m` overrides the configured grasp
-    and place tolerances (the world's), `yaw` the free tool yaw.
+    object is held at `place_p` (the holding arm of task 3). `held`: the object is already in the hand (an
+    assist or an alignment replaced the reach after the grasp), so the reach starts with the carry.
+    `tolerance_m` overrides the configured grasp and place tolerances (the world's), `yaw` the free tool yaw.
     """
 
     pair: str
     pick_p: np.ndarray
     place_p: np.ndarray
     release: bool = True
+    held: bool = False
     yaw: float | None = None
     grasp_tolerance_m: float | None = None
     place_tolerance_m: float | None = None
@@ -170,10 +172,12 @@ class HandsPlanner:
         x = np.append(np.asarray(q, dtype=float), gripper_m)
         self._tracks[pair] = Track([MinJerkSegment(t_s, 1e-3, x, x, "hold")])
 
-    def go_rest(self, t_s: float, pair: str) -> ReachPlan:
-        """Back to the rest pose (end of a task, or the idle pair)."""
+    def go_rest(self, t_s: float, pair: str, *, keep_grip: bool = False) -> ReachPlan:
+        """Back to the rest pose (end of a task, or the idle pair), opening the gripper to open_m on the way;
+        with `keep_grip` the gripper stays as it is (a hand leaving what it just released: closing it there
+        would grasp the object again)."""
         start = self.pose(pair, t_s)
-        rest = np.append(np.asarray(self._cfg.rest_q, dtype=float), self._cfg.open_m)
+        rest = np.append(np.asarray(self._cfg.rest_q, dtype=float), start[6] if keep_grip else self._cfg.open_m)
         p0, p1 = self._kin.fk(start[:6])[:3, 3], self._kin.fk(rest[:6])[:3, 3]
         duration = fitts_time(float(np.linalg.norm(p1 - p0)), self._cfg.free_width_m, self._traits.skill, self._cfg)
         return self._install(pair, [MinJerkSegment(t_s, duration, start, rest, "rest")], None, [])
@@ -210,8 +214,11 @@ class HandsPlanner:
         return plan
 
     def _draw_error(self, reach: Reach, difficulty: float, adverse: bool, fatigue: float) -> str | None:
-        # ERROR_KINDS is in the order the stages come: the first error ends the reach; a held object is never placed
-        kinds = ERROR_KINDS if reach.release else tuple(k for k in ERROR_KINDS if k != "misplacement")
+        # ERROR_KINDS is in the order the stages come: the first error ends the reach; a held object is never placed,
+        # and one already in the hand is not grasped again
+        kinds = tuple(
+            k for k in ERROR_KINDS if (reach.release or k != "misplacement") and not (reach.held and k == "misgrasp")
+        )
         for kind in kinds:
             if draw_error(kind, self._rng, difficulty, adverse, self._traits.skill, self._errors, fatigue):
                 return kind
@@ -258,12 +265,13 @@ class _ReachBuilder:
         place_tol = r.place_tolerance_m or c.place_tolerance_m
         pick = np.asarray(r.pick_p, dtype=float)
         place = np.asarray(r.place_p, dtype=float)
-        pick_aim = pick + self._final_offset(grasp_tol, error == "misgrasp")
-        self._pause("look", self._hesitation(c.look_s))  # finding the object on the camera view
-        self._aimed_move(pick_aim, grasp_tol, gripper=c.open_m)
-        self._descend(pick_aim, grasp_tol)
-        self._grip(c.closed_m, "close")
-        self._move(self._above(pick_aim), c.free_width_m, "lift", over=pick_aim)
+        pick_aim = pick + self._final_offset(grasp_tol, error == "misgrasp") if not r.held else pick
+        self._pause("look", self._hesitation(c.look_s))  # finding the object (or the goal) on the camera view
+        if not r.held:
+            self._aimed_move(pick_aim, grasp_tol, gripper=c.open_m)
+            self._descend(pick_aim, grasp_tol)
+            self._grip(c.closed_m, "close")
+            self._move(self._above(pick_aim), c.free_width_m, "lift", over=pick_aim)
         if error == "misgrasp":
             self._pause("notice")
             return self._segments, self._spans

@@ -51,6 +51,20 @@ def test_min_jerk_segment_starts_and_ends_at_rest_on_its_endpoints():
     assert np.all(np.diff(xs) >= 0)
 
 
+def test_a_reach_with_the_object_already_in_the_hand_carries_it_without_opening_first():
+    # after an assist took the pair over mid-carry, the hand replans from where it was left, still closed
+    hands = planner(only="misgrasp")  # a misgrasp needs a grasp: none is made
+    hands.sync(0.0, "left", np.asarray(CONFIG.hands.rest_q), CONFIG.hands.closed_m)
+    plan = hands.plan(0.0, Reach("left", tcp(hands.pose("left", 0.0)), PLACE, held=True), difficulty=0.5, adverse=False)
+    assert plan.error is None
+    labels = [s.label for s in plan.track.segments]
+    assert "close" not in labels and "approach" not in labels and labels.index("open") > labels.index("carry")
+    before_open = plan.track.segments[: labels.index("open")]
+    assert all(seg.start[6] == seg.end[6] == CONFIG.hands.closed_m for seg in before_open)
+    place_at = tcp(segment(plan, "open").end)
+    assert np.linalg.norm(place_at[:2] - PLACE[:2]) <= 0.5 * CONFIG.hands.place_tolerance_m
+
+
 def test_track_refuses_gaps_and_holds_its_ends():
     a, b, c = np.zeros(2), np.ones(2), np.full(2, 3.0)
     with pytest.raises(ValueError, match="does not continue"):
