@@ -26,18 +26,19 @@ Result with the defaults in operator.toml, `python -m sim.operator.calibrate --w
 --seed S` (about a minute on 2 cores):
 
     seed  productive  neutral  adverse   adverse T1 / T2 / T3   trial s T1 / T2 / T3
-    1     58.1        29.5     12.4      8.4 / 16.7 / 12.2      95 / 143 / 77
-    2     57.3        28.9     13.8      9.5 / 19.0 / 13.0      72 / 135 / 73
-    3     57.7        27.5     14.7      11.3 / 17.4 / 15.5     78 / 140 / 76
+    1     57.8        29.8     12.3      8.4 / 18.3 / 10.2      92 / 161 / 74
+    2     57.9        29.5     12.6      10.8 / 18.6 / 8.3      72 / 139 / 54
+    3     57.5        28.2     14.2      10.8 / 20.6 / 11.3     79 / 144 / 75
     paper 56.7        29.9     13.4      (Table II, row A)
 
-Task 2 is the most adverse in every seed. Before this tuning (adverse base logits −3.2, neutral dwell 12 s,
-start weight 3.0, set against the harness alone) the world gave 59.9 / 32.6 / 7.5 on seed 1, and the full
-30-participant study's group A 57.0 / 34.4 / 8.6: the harness's task model is slower and errs more than the
-simulated hands, so its adverse share had run high. What the tuning set: the phase weights (start → neutral
-2.7 until 15 % progress, middle → focused 1.1, release → neutral 3.0 from 80 %) and the neutral dwell (9 s) fix
-the neutral share; the adverse base logits (−2.4 stressed / frustrated) and the precision weights (1.7 / 1.3,
-times difficulty 0.3 / 1.0 / 0.7 for tasks 1–3, over skill) fix the adverse share and its task-2 peak.
+Mean 57.7 / 29.2 / 13.0; task 2 is the most adverse in every seed. Before this tuning (adverse base logits
+−3.2, neutral dwell 12 s, start weight 3.0, set against the harness alone) the world gave 59.9 / 32.6 / 7.5 on
+seed 1, and the full 30-participant study's group A 57.0 / 34.4 / 8.6: the harness's task model is slower and
+errs more than the simulated hands, so its adverse share had run high. What the tuning set: the phase weights
+(start → neutral 2.7 until 15 % progress, middle → focused 1.1, release → neutral 3.0 from 80 %) and the
+neutral dwell (9 s) fix the neutral share; the adverse base logits (−2.4 stressed / frustrated) and the
+precision weights (1.7 / 1.3, times difficulty 0.3 / 1.0 / 0.7 for tasks 1–3, over skill) fix the adverse
+share and its task-2 peak.
 
 The harness with the same defaults (`python -m sim.operator.calibrate --participants 10 --seed 1`) gives A
 56.5 / 26.9 / 16.6, B 65.8 / 19.2 / 15.0, C 66.9 / 21.0 / 12.1 (paper B 71.4 / 19.6 / 9.0, C 79.2 / 9.9 /
