@@ -1,14 +1,13 @@
 """Where the operator holds up an object that another item goes into (T3: the tube the block is put in).
 
-Lifting the tube straight up where it lay leaves its opening wherever the layout put it, often beyond the
-other slave's thin top-down workspace. A person lifts it and offers the opening to the other hand: the hold
-point here is the lift nearest the object's place (towards the table's centre line and the arms' bases) whose
-opening the other pair reaches, at the release point
-and above it. The tube turns with the wrist (tool yaw), so each candidate is checked with the pose that the
-holder's top-down IK gives there and the object's pose in the gripper predicted from the grasp. Of those, the
-first whose middle the other pair also reaches from above, `offer_m` over its top, wins: that is where the
-camera sees the held object and where a helper brings the other gripper (an assist's top-down approach);
-failing that, the first whose opening alone it reaches.
+Lifting the tube straight up where it lay leaves its opening wherever the layout put it, often beyond the other
+slave's thin top-down workspace. A person lifts it and offers the opening to the other hand: the hold point here
+is the lift nearest the object's place (towards the table's centre line and the arms' bases) whose opening the
+other pair reaches, at the release point and above it. The tube turns with the wrist (tool yaw), so each
+candidate is checked with the pose that the holder's top-down IK gives there and the object's pose in the
+gripper predicted from the grasp. Of those, the first whose middle the other pair also reaches from above,
+`offer_m` over its top, wins: that is where the camera sees the held object and where a helper brings the other
+gripper (an assist's top-down approach); failing that, the first whose opening alone it reaches.
 """
 
 from __future__ import annotations
