@@ -68,7 +68,9 @@ def test_a_scripted_adverse_spell_runs_an_assist_on_one_pair_while_the_other_rel
     with site.bus() as bus:
         seen = _watch(bus, site.name)
         wait_until(lambda: len(bus.alive(keys.liveliness(site.name, "*"))) >= 7, 90, "every service's token")
-        done = wait_until(lambda: [e for e in seen["events"] if e.state == "completed"], 120, "a completed episode")
+        # within two trials: once in four runs the estimator did not hold p_adverse above θ for a second in
+        # the whole first trial (74 s) of the spell, and the second trial's first episode was refused
+        done = wait_until(lambda: [e for e in seen["events"] if e.state == "completed"], 200, "a completed episode")
         episode = done[0]
         pair, other = episode.pair, "right" if episode.pair == "left" else "left"
         assert seen["assist_q"].get(pair), "the assisted pair received trajectory commands"
@@ -77,7 +79,8 @@ def test_a_scripted_adverse_spell_runs_an_assist_on_one_pair_while_the_other_rel
         assert seen["relay"][other] > relayed_before, "the other pair kept relaying"
         wait_until(lambda: any(m.pair == pair and m.mode == "manual" for m in seen["modes"][-20:]), 20,
                    "the assisted pair back in manual")  # fmt: skip
-        assert seen["estimates"] > 100
+        # the estimates keep coming at 10 Hz (the episode may be over in well under 10 s of them)
+        wait_until(lambda: seen["estimates"] > 100, 30, "100 estimates")
 
 
 def test_killing_the_arm_controller_mid_episode_aborts_it_and_the_coordinator_says_why(site):
