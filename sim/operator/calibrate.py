@@ -268,7 +268,9 @@ WORLD_REST_S = 2.0  # and its rest between trials
 
 def world_participants(participants: int) -> list[str]:
     """Group A's participants of `asa sim study` with 3 × `participants` people: P01, P04, P07, …"""
-    return [f"P{3 * i + 1:02d}" for i in range(participants)]
+    from sim.study import participants as study_participants
+
+    return [p for p, group in study_participants(len(GROUPS) * participants) if group == "A"]
 
 
 def simulate_in_world(

@@ -89,10 +89,12 @@ def test_command_line_prints_the_proportions(capsys):
     assert out.splitlines()[0].startswith("group") and out.splitlines()[1].startswith("A")
 
 
-def test_world_participants_are_group_a_of_the_batch_study():
-    from sim.study import participants
+def test_world_run_is_group_a_of_the_batch_study_at_its_rates():
+    from sim.operator.calibrate import WORLD_PHYSICS_HZ, WORLD_REST_S
+    from sim.study import BATCH_SIM
 
-    assert world_participants(10) == [p for p, g in participants(30) if g == "A"]
+    assert world_participants(10)[:3] == ["P01", "P04", "P07"] and len(world_participants(10)) == 10
+    assert f"physics_hz={WORLD_PHYSICS_HZ}" in BATCH_SIM and f"rest_s={WORLD_REST_S}" in BATCH_SIM
 
 
 def test_world_run_annotates_the_simulated_trial_within_its_duration():
