@@ -46,7 +46,9 @@ def test_three_hundred_link_losses_each_end_with_all_streams_back_and_nothing_le
     async def main() -> None:
         task = asyncio.create_task(client.run())
         try:
-            await until(lambda: sorted(fake.streaming) == ALL)
+            # The fake counts a stream as running once it takes the START write, the client only once the answer
+            # arrives; frames sent in between wait in the client and die with the link. Wait for the client's word.
+            await until(lambda: sorted(fake.streaming) == ALL and states[-1])
             for i in range(cycles):
                 fake.emit_frames(2)
                 fake.drop_link()
