@@ -125,6 +125,7 @@ class SimSession:
         self._cued: set[str] = set()
         self._aligning: set[str] = set()  # pairs whose arm controller waits for the master to meet the slave
         self._seq = 0
+        self._hold_points: dict[tuple, np.ndarray] = {}  # hold_point's answers by their inputs (see _hold_point)
         self.annotations: list[SelfAnnotation] = []
         self._arm_links = [
             (pair, role, arm, keys.sim_arm_joints(plan.site, pair, role))
@@ -327,10 +328,19 @@ class SimSession:
                     guest = trial.objects[item.name]
                     entry_dz = self.tasks_cfg.kinds[guest.kind].grasp_height_m - guest.height / 2
                     hands = self.op_cfg.hands
-                    return hold_point(
-                        self.world, obj, pending.pair, item.pair, pick_p, lift_m, entry_dz, hands.min_clearance_m,
-                        hands.offer_clearance_m,
-                    )  # fmt: skip
+                    # a search of up to ~400 IK solves (~0.1 s), asked again with the same inputs each time the
+                    # reach is replanned (a failed grasp, a drop, an assist's end): the world's geometry is fixed,
+                    # so the same inputs give the same point
+                    key = (obj.name, obj.size, obj.yaw, obj.height, obj.base.tobytes(), pending.pair, item.pair,
+                           np.asarray(pick_p, float).tobytes(), lift_m, entry_dz)  # fmt: skip
+                    if key not in self._hold_points:
+                        if len(self._hold_points) >= 32:
+                            self._hold_points.clear()
+                        self._hold_points[key] = hold_point(
+                            self.world, obj, pending.pair, item.pair, pick_p, lift_m, entry_dz,
+                            hands.min_clearance_m, hands.offer_clearance_m,
+                        )  # fmt: skip
+                    return self._hold_points[key].copy()
         return pick_p + np.array([0.0, 0.0, lift_m])
 
     def _release_idle_masters(self) -> None:
