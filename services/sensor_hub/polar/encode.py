@@ -77,16 +77,14 @@ def pack_deltas(deltas: Iterable[int], width_bits: int) -> bytes:
     """LSB-first packing: delta j occupies bits j·W … j·W+W−1 of the block read as a little-endian integer."""
     if not 1 <= width_bits <= MAX_DELTA_BITS:
         raise ValueError(f"delta width must be in 1..{MAX_DELTA_BITS} bits, got {width_bits}")
+    values = np.asarray(deltas if isinstance(deltas, np.ndarray) else list(deltas), dtype=np.int64).ravel()
     low, high = -(1 << (width_bits - 1)), (1 << (width_bits - 1)) - 1
-    mask = (1 << width_bits) - 1
-    value = 0
-    count = 0
-    for j, delta in enumerate(int(d) for d in deltas):
-        if not low <= delta <= high:
-            raise ValueError(f"delta {delta} does not fit {width_bits} signed bits")
-        value |= (delta & mask) << (j * width_bits)
-        count = j + 1
-    return value.to_bytes((count * width_bits + 7) // 8, "little")
+    outside = (values < low) | (values > high)
+    if outside.any():
+        raise ValueError(f"delta {int(values[np.argmax(outside)])} does not fit {width_bits} signed bits")
+    # each delta's W low bits (two's complement), least significant first, one after another
+    bits = (values[:, np.newaxis] >> np.arange(width_bits)) & 1
+    return np.packbits(bits.astype(np.uint8).ravel(), bitorder="little").tobytes()
 
 
 def delta_width(deltas: np.ndarray) -> int:
