@@ -37,6 +37,10 @@ class Stack:
             self.network.run_for(step_s)
         return (self.network.clock.now_ns() - t0) / 1e9
 
+    def handler_errors(self) -> dict[str, int]:
+        """Per service, how many of its handlers raised (a live service logs it and keeps running)."""
+        return {name: svc.ctx.handler_errors for name, svc in self.services.items() if svc.ctx.handler_errors}
+
     def close(self) -> None:
         for svc in reversed(list(self.services.values())):
             svc.close()

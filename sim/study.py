@@ -13,6 +13,7 @@ import argparse
 import json
 import multiprocessing
 import shutil
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -53,6 +54,10 @@ BATCH_SIM = [
     "repeat=false",
 ]  # fmt: skip
 BATCH_ARM = ["control.rate_hz=50.0", "control.state_publish_hz=20.0", "relay.max_step_rad=0.06"]
+
+
+class BatchRunError(RuntimeError):
+    """A participant's batch run went wrong inside a service (its data would not be what the services make)."""
 
 
 @dataclass
@@ -223,7 +228,16 @@ class ParticipantSim:
         return simulated
 
     def finish(self) -> ParticipantRun:
-        """Episodes and the questionnaire, then the stack stops."""
+        """Episodes and the questionnaire, then the stack stops. A run in which any service's handler raised is
+        refused (BatchRunError): live, a service logs the error and goes on; a study must not keep such data."""
+        errors = self.stack.handler_errors()
+        if errors:
+            self.stack.close()
+            counts = ", ".join(f"{name} {n}×" for name, n in errors.items())
+            raise BatchRunError(
+                f"{self.run.participant}: service handlers raised during the batch run ({counts}; the first "
+                "traceback is logged above); no part is written for it"
+            )
         flush_windows(self.run)
         coordinator = self.stack.services["coordinator"].service
         self.run.episodes = dict(coordinator.health_extra()) if hasattr(coordinator, "health_extra") else {}
@@ -405,8 +419,11 @@ def _has_trial(row: dict, doc: dict) -> bool:
     return any(t["task"] == row["task"] and t["trial"] == row["trial"] for t in doc["trials"])
 
 
-def _run_job(job: tuple) -> Path:
-    return run_participant(*job)
+def _run_job(job: tuple) -> Path | BatchRunError:
+    try:
+        return run_participant(*job)
+    except BatchRunError as exc:  # the other participants go on; this one is left to run again
+        return exc
 
 
 def participants(n: int) -> list[tuple[str, str]]:
@@ -446,16 +463,25 @@ def run(args: argparse.Namespace) -> int:
     fixed = json.loads(args.traits.read_text()) if getattr(args, "traits", None) else {}
     baseline_s = getattr(args, "baseline_s", 0.0)
     jobs = [(p, g, args.seed, tasks, args.trials, args.out, baseline_s, fixed.get(p)) for p, g in todo]
-    done = 0
+    done, failed = 0, []
     if jobs:
         ctx = multiprocessing.get_context("spawn")  # never fork a process that may hold sessions and threads
         with ctx.Pool(min(args.jobs, len(jobs))) as pool:
             for part in pool.imap_unordered(_run_job, jobs):
                 done += 1
+                if isinstance(part, BatchRunError):
+                    failed.append(str(part))
                 bar = "#" * (30 * done // len(jobs))
-                print(f"\r[{bar:<30}] {done}/{len(jobs)} participants ({part.name}) "
+                name = "failed" if isinstance(part, BatchRunError) else part.name
+                print(f"\r[{bar:<30}] {done}/{len(jobs)} participants ({name}) "
                       f"{time.perf_counter() - t0:6.0f} s", end="", flush=True)  # fmt: skip
         print()
+    if failed:
+        for message in failed:
+            print(f"asa sim study: {message}", file=sys.stderr)
+        print(f"asa sim study: {len(failed)} of {len(jobs)} participants failed; the others' parts are kept, and "
+              "the same command runs the failed ones again", file=sys.stderr)  # fmt: skip
+        return 1
     summary = merge(args.out)
     summary["wall_s"] = round(time.perf_counter() - t0, 1)
     (args.out / "study.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -479,7 +505,8 @@ def run_benchmark(participants: int = 2, tasks: str = "1,2,3", trials: int = 1) 
         args = argparse.Namespace(participants=participants, seed=1, out=Path(tmp), tasks=tasks, trials=trials,
                                   jobs=max(1, multiprocessing.cpu_count()))  # fmt: skip
         t0 = time.perf_counter()
-        run(args)
+        if run(args) != 0:
+            raise RuntimeError("asa bench study: the batch study failed (its errors are printed above)")
         wall = time.perf_counter() - t0
         summary = json.loads((Path(tmp) / "study.json").read_text())
         t1 = time.perf_counter()

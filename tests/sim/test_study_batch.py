@@ -33,3 +33,20 @@ def test_a_two_participant_batch_study_writes_the_dataset_and_resumes(tmp_path, 
     assert asa(["analyze", "report", str(out), "--out", str(tmp_path / "analysis")]) == 0
     report = json.loads((tmp_path / "analysis" / "surveys.json").read_text())
     assert set(report["groups"]) == {"A", "B"}
+
+
+def test_a_participant_whose_services_raise_is_refused_and_the_study_says_so(tmp_path, capsys):
+    """A joint target of 3 angles for a 6-joint arm makes the simulator's handler raise; live it would log it and
+    go on, a study must not keep that participant's data."""
+    import pytest
+
+    from common import keys
+    from common.messages import JointCommand
+
+    ps = study.start_participant("P01", "A", 1, [1], 1)
+    pub = ps.network.session().publisher(keys.sim_arm_target(ps.network.site, "left", "slave"), JointCommand)
+    ps.network.run_for(0.5)
+    pub.put(JointCommand(t_ns=ps.network.clock.now_ns(), pair="left", role="slave", q=[0.0, 0.1, 0.2]))
+    ps.network.run_for(0.5)
+    with pytest.raises(study.BatchRunError, match=r"P01: service handlers raised during the batch run \(sim 1×"):
+        ps.finish()
