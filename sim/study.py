@@ -40,7 +40,7 @@ from services.estimator.baseline import save_baseline
 from services.estimator.training.study import WINDOW_ARRAYS
 from services.session.baseline import SETTLE_S, BaselineRecording
 from sim.operator.survey import answer_survey, task_experience
-from sim.operator.traits import OperatorTraits
+from sim.operator.traits import OperatorTraits, check_trait_overrides
 from sim.stack import Stack
 
 # Batch rates: what the study needs, not what the live demo shows (perception only matters for assists,
@@ -452,7 +452,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _trait_file(path: Path) -> dict[str, dict[str, float]]:
+    """--traits: {participant: {trait: value}}, every entry checked."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--traits {path}: not a readable JSON file ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"--traits {path}: must be an object of participant → {{trait: value}}")
+    return {p: check_trait_overrides(v, f"--traits {path}: {p}") for p, v in data.items()}
+
+
 def run(args: argparse.Namespace) -> int:
+    try:
+        fixed = _trait_file(args.traits) if getattr(args, "traits", None) else {}
+    except ValueError as exc:  # checked here, before any participant runs
+        print(f"asa sim study: {exc}", file=sys.stderr)
+        return 2
     tasks = [int(t) for t in args.tasks.split(",")]
     todo = [(p, g) for p, g in participants(args.participants) if not (args.out / "parts" / p / "part.json").exists()]
     print(
@@ -460,7 +476,6 @@ def run(args: argparse.Namespace) -> int:
         flush=True,
     )
     t0 = time.perf_counter()
-    fixed = json.loads(args.traits.read_text()) if getattr(args, "traits", None) else {}
     baseline_s = getattr(args, "baseline_s", 0.0)
     jobs = [(p, g, args.seed, tasks, args.trials, args.out, baseline_s, fixed.get(p)) for p, g in todo]
     done, failed = 0, []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -54,11 +55,22 @@ def sample_traits(rng: np.random.Generator, participant_id: str, population: Pop
     )
 
 
-def with_traits(traits: OperatorTraits, overrides: dict[str, float]) -> OperatorTraits:
-    """`traits` with some fixed by name (a study of strong individual differences, a test's operator)."""
+def check_trait_overrides(overrides: object, where: str = "traits") -> dict[str, float]:
+    """`overrides` as {trait name: number}, or a ValueError that says what is wrong (`where` names the source)."""
+    if not isinstance(overrides, dict):
+        raise ValueError(f"{where} must be an object of trait name → number, got {type(overrides).__name__}")
     known = {f.name for f in fields(OperatorTraits)} - {"participant"}
     unknown = sorted(set(overrides) - known)
     if unknown:
-        raise ValueError(f"unknown operator traits {unknown}; the traits are {sorted(known)}")
+        raise ValueError(f"{where}: unknown operator traits {unknown}; the traits are {sorted(known)}")
+    bad = sorted(k for k, v in overrides.items() if not isinstance(v, int | float) or not math.isfinite(v))
+    if bad:
+        raise ValueError(f"{where}: traits {bad} must be finite numbers (the flags: 0/1 or true/false)")
+    return {k: float(v) for k, v in overrides.items()}
+
+
+def with_traits(traits: OperatorTraits, overrides: dict[str, float]) -> OperatorTraits:
+    """`traits` with some fixed by name (a study of strong individual differences, a test's operator)."""
+    check_trait_overrides(overrides)
     flags = {"smile_when_confused", "frown_when_focused"}
     return replace(traits, **{k: bool(v) if k in flags else float(v) for k, v in overrides.items()})

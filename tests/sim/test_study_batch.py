@@ -50,3 +50,21 @@ def test_a_participant_whose_services_raise_is_refused_and_the_study_says_so(tmp
     ps.network.run_for(0.5)
     with pytest.raises(study.BatchRunError, match=r"P01: service handlers raised during the batch run \(sim 1×"):
         ps.finish()
+
+
+def test_a_bad_traits_file_is_refused_before_any_participant_runs(tmp_path, capsys):
+    cases = {
+        '{"P01": {"smile_bogus": 1}}': "P01: unknown operator traits ['smile_bogus']",
+        '{"P01": {"expressiveness": "high"}}': "traits ['expressiveness'] must be finite numbers",
+        '{"P01": {"smile': "not a readable JSON file",
+        "[1, 2]": "must be an object of participant",
+        '{"P01": [1]}': "P01 must be an object of trait name",
+    }
+    for text, message in cases.items():
+        path = tmp_path / "traits.json"
+        path.write_text(text)
+        assert study.run(_args(tmp_path / "study", traits=path)) == 2
+        assert message in capsys.readouterr().err
+        assert not (tmp_path / "study" / "parts").exists()  # nothing ran
+    path.write_text('{"P01": {"smile_when_confused": true, "base_hr_bpm": 90}}')
+    assert study._trait_file(path) == {"P01": {"smile_when_confused": 1.0, "base_hr_bpm": 90.0}}
