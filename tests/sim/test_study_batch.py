@@ -68,3 +68,20 @@ def test_a_bad_traits_file_is_refused_before_any_participant_runs(tmp_path, caps
         assert not (tmp_path / "study" / "parts").exists()  # nothing ran
     path.write_text('{"P01": {"smile_when_confused": true, "base_hr_bpm": 90}}')
     assert study._trait_file(path) == {"P01": {"smile_when_confused": 1.0, "base_hr_bpm": 90.0}}
+
+
+def test_the_cli_refuses_impossible_study_sizes_tasks_and_baselines(tmp_path, capsys):
+    import pytest
+
+    cases = {
+        ("--participants", "0"): "--participants: must be at least 1, got 0",
+        ("--trials", "two"): "--trials: 'two' is not a whole number",
+        ("--jobs", "0"): "--jobs: must be at least 1, got 0",
+        ("--tasks", "1,4"): "--tasks: must be distinct tasks out of 1, 2, 3",
+        ("--baseline-s", "-5"): "--baseline-s: must be finite and at least 0 s",
+    }
+    for (flag, value), message in cases.items():
+        with pytest.raises(SystemExit) as exit_:
+            asa(["sim", "study", "--out", str(tmp_path / "study"), flag, value])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "study").exists()
