@@ -14,7 +14,7 @@ from common.bus import InProcNetwork
 from common.config import load_config
 from common.messages import AffectEstimate
 from common.runtime import start_batch
-from services.recorder.reader import read_metadata, read_recording
+from services.recorder.reader import UnreadableRecording, check_recording, read_metadata, read_recording
 from services.recorder.replay import schedule_batch, select
 from services.study.estimation import estimation_json, evaluate_methods
 from services.study.export import collect
@@ -62,6 +62,12 @@ def run(args: argparse.Namespace) -> int:
     missing = [str(p) for p in args.recording if not p.exists()]
     if missing:
         print(f"asa eval: no such recording: {', '.join(missing)}", file=sys.stderr)
+        return 2
+    try:
+        for path in args.recording:
+            check_recording(path)
+    except UnreadableRecording as exc:
+        print(f"asa eval: {exc}", file=sys.stderr)
         return 2
     rows = collect(r.message for r in read_recording(list(args.recording)))
     for estimate in rerun_estimates(list(args.recording), args.model, args.operator):

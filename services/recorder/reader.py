@@ -12,6 +12,25 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from common.messages import Message
 from services.recorder.mcap_format import ROLE, WIRE_ENCODING, wire_payload
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file
+
+
+class UnreadableRecording(ValueError):
+    """A file that is not an MCAP recording (or cannot be opened); the message names it."""
+
+
+def check_recording(path: Path | str) -> None:
+    """Raises UnreadableRecording unless `path` opens and starts as an MCAP file does."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise UnreadableRecording(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if not head:
+        raise UnreadableRecording(f"{path}: empty (a recorder stopped before it wrote anything)")
+    if head != MCAP_MAGIC:
+        raise UnreadableRecording(f"{path}: not an MCAP recording (it does not begin with the MCAP magic bytes)")
+
 
 @dataclass(frozen=True, slots=True)
 class RecordedMessage:
@@ -24,6 +43,7 @@ class RecordedMessage:
 
 
 def _iter_raw(path: Path) -> Iterator[tuple]:
+    check_recording(path)
     with open(path, "rb") as f:
         try:
             reader = SeekingReader(f)
@@ -51,6 +71,7 @@ def read_recording(paths: Path | list[Path]) -> Iterator[RecordedMessage]:
 
 
 def read_metadata(path: Path) -> dict[str, dict[str, str]]:
+    check_recording(path)
     with open(path, "rb") as f:
         try:
             return {m.name: dict(m.metadata) for m in SeekingReader(f).iter_metadata()}

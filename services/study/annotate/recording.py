@@ -28,7 +28,7 @@ from common.messages import (
     TaskEvent,
 )
 from services.recorder.mcap_format import ROLE, WIRE_ENCODING, wire_payload
-from services.recorder.reader import read_metadata, read_recording
+from services.recorder.reader import UnreadableRecording, check_recording, read_metadata, read_recording
 
 LIGHT_TYPES: tuple[type[Message], ...] = (
     TaskEvent,
@@ -62,8 +62,11 @@ def open_recording(paths: Iterable[Path]) -> Recording:
     metadata: dict[str, str] = {}
     for path in paths:
         try:
+            check_recording(path)
             messages += _read(path, _LIGHT_NAMES, None)
             metadata = read_metadata(path).get("asa.session", {}) or metadata
+        except UnreadableRecording as exc:
+            raise RecordingError(str(exc)) from None
         except (McapError, ValueError, EOFError, OSError) as exc:
             raise RecordingError(f"{path}: not a readable MCAP recording ({exc})") from None
     messages.sort(key=lambda m: m.t_ns)
