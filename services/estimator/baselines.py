@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -78,7 +79,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from services.estimator.training.study import load_study
 
-    result = compare(load_study(args.data), args.seed, args.epochs)
+    try:
+        study = load_study(args.data)
+    except (ValueError, OSError) as exc:
+        print(f"asa baselines: {exc}", file=sys.stderr)
+        return 2
+    result = compare(study, args.seed, args.epochs)
     table = format_table(result)
     print(f"held-out participants {result['held_out']}, {result['windows']} windows\n{table}")
     if args.out is not None:

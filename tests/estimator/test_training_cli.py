@@ -67,3 +67,21 @@ def test_train_face_heads_writes_weights_the_runtime_heads_load(tmp_path: Path) 
     argv = [str(tmp_path / "labels.csv"), "--embeddings", str(tmp_path / "emb"), "--out", str(out), "--epochs", "2"]
     assert FACE_HEADS.run(parse(FACE_HEADS, argv)) == 0
     assert FaceHeadWeights.load(out, embedding_dim=8).embedding_dim == 8
+
+
+def test_train_and_baselines_refuse_a_data_directory_that_is_not_a_study(tmp_path, capsys):
+    from services.cli import main as asa
+
+    (tmp_path / "half").mkdir()
+    (tmp_path / "half" / "annotations.csv").write_text("participant,group,task,trial,t_s,state\n")
+    cases = {
+        tmp_path / "nothing": "not a directory (a training study is what asa sim study writes)",
+        tmp_path / "half": "missing windows.npz",
+    }
+    for data, message in cases.items():
+        train = ["train", "--data", str(data), "--out", str(tmp_path / "model")]
+        for argv in (train, ["baselines", "--data", str(data)]):
+            assert asa(argv) == 2
+            err = capsys.readouterr().err
+            assert f"{data}: {message}" in err and "Traceback" not in err
+    assert not (tmp_path / "model").exists()

@@ -91,6 +91,11 @@ def match_annotations(
 def load_study(study_dir: Path, match_s: float = MATCH_S) -> FusionDataset:
     """Labelled windows from a study directory (module docstring)."""
     study_dir = Path(study_dir)
+    if not study_dir.is_dir():
+        raise ValueError(f"{study_dir}: not a directory (a training study is what asa sim study writes)")
+    absent = [name for name in ("annotations.csv", "windows.npz") if not (study_dir / name).is_file()]
+    if absent:
+        raise ValueError(f"{study_dir}: missing {', '.join(absent)} (a training study is what asa sim study writes)")
     annotations = load_annotations(study_dir / "annotations.csv")
     with np.load(study_dir / "windows.npz", allow_pickle=False) as npz:
         absent = [a for a in WINDOW_ARRAYS if a not in npz]
