@@ -11,6 +11,9 @@ import msgspec
 T = TypeVar("T")
 
 
+EXIT_CONFIG = 2  # the exit code of a process that refuses its configuration: restarting it will not help
+
+
 class ConfigError(ValueError):
     """An invalid configuration: names the file, the field and the reason."""
 

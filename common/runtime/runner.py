@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from common import keys
 from common.bus import InProcBus, InProcNetwork, open_zenoh
-from common.config import ConfigError, ServiceConfig, load_config
+from common.config import EXIT_CONFIG, ConfigError, ServiceConfig, load_config
 from common.runtime.batch import BatchContext
 from common.runtime.health import HealthReporter, LoopLag
 from common.runtime.live import LiveContext
@@ -73,7 +73,11 @@ def _stop_with_parent(ctx: LiveContext, timeout_s: float) -> None:
 
 
 def run_live(cls: type[Service], cfg: ServiceConfig) -> int:
-    """Opens the session, declares the liveliness token, runs until SIGTERM/SIGINT, closes within budget."""
+    """Opens the session, declares the liveliness token, runs until SIGTERM/SIGINT, closes within budget.
+
+    A ValueError or FileNotFoundError while the service is built or started is its configuration (a rate out of
+    range, a model file missing): logged as one line, and the exit code is EXIT_CONFIG, which neither `asa up`
+    nor the systemd units restart."""
     name = service_name(cls, cfg)
     setup_logging(name, cfg.runtime.log_level, cfg.runtime.log_format)
     bus = open_zenoh(cfg.bus)
@@ -89,9 +93,20 @@ def run_live(cls: type[Service], cfg: ServiceConfig) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     _stop_with_parent(ctx, cfg.runtime.shutdown_timeout_s)
-    service = cls(cfg)
+    service: Service | None = None
     try:
+        service = cls(cfg)
         service.start(ctx)
+    except (ValueError, FileNotFoundError) as exc:
+        log.error("%s cannot start: %s", name, exc)
+        log.debug("%s start-up failure", name, exc_info=True)
+        try:
+            if service is not None:
+                service.stop()
+        finally:
+            bus.close()
+        return EXIT_CONFIG
+    try:
         HealthReporter(ctx, service, lag, cfg.runtime.health_period_s)
         bus.liveliness_token(keys.liveliness(bus.site, name))
         # the start-up heap (models, tables, imports) never dies: keep it out of every later collection, whose

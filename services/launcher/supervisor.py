@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from common.config import EXIT_CONFIG
 from services.launcher.profile import Profile, ServiceEntry
 
 log = logging.getLogger("asa.up")
@@ -101,6 +102,9 @@ class Supervisor:
     def restart(self, child: Child) -> bool:
         """Restart=on-failure: starts a child that died with a non-zero code again, within the profile's limit."""
         code = child.exits[-1] if child.exits else 0
+        if code == EXIT_CONFIG:
+            log.error("%s refused its configuration (exit code %d; its log says why): not restarted", child.name, code)
+            return False
         if self.profile.restart != "on-failure" or code == 0 or child.restarts >= self.profile.max_restarts:
             return False
         if child.log_file is not None:

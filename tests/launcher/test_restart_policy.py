@@ -55,3 +55,25 @@ def test_an_unknown_restart_policy_is_refused_at_load(tmp_path):
     path.write_text('site = "x"\nrestart = "always"\n[[services]]\nname = "router"\n')
     with pytest.raises(ConfigError, match="restart"):
         load_profile(str(path))
+
+
+def test_a_child_that_refuses_its_configuration_is_not_restarted(tmp_path):
+    from common.config import EXIT_CONFIG
+
+    sup, child = _supervisor(tmp_path, EXIT_CONFIG, max_restarts=5)
+    sup.start_all()
+    assert sup.restart(_wait_exit(sup)) is False
+    assert child.restarts == 0
+
+
+def test_a_service_whose_start_refuses_its_settings_exits_with_the_config_code_and_one_line(tmp_path):
+    """The estimator checks its rate when it starts: a bad one is a log line and exit 2, not a traceback."""
+    import subprocess
+
+    from common.config import EXIT_CONFIG
+
+    argv = [sys.executable, "-m", "services.cli", "estimator", "--set", "rate_hz=0", "--set", "bus.connect=[]"]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert done.returncode == EXIT_CONFIG
+    assert "estimator cannot start: estimator.rate_hz must be in (0, 100], got 0.0" in done.stderr
+    assert "Traceback" not in done.stderr
