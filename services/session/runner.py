@@ -13,6 +13,8 @@ OUT/
 from __future__ import annotations
 
 import json
+import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +24,7 @@ from services.session.protocol import SessionError, SessionState, now, open_sess
 from services.session.survey import ask_terminal, check_answers
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
+PARTICIPANT_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
 Say = Callable[[str], None]
 Ask = Callable[[str], str]
 
@@ -40,10 +43,35 @@ class SessionOptions:
     answers: dict | None = None  # scripted: {"consent": true, "surveys": {"1": {item: score}}, "continue": true}
     model_path: str = "models/estimator/fusion.onnx"
 
+    def __post_init__(self) -> None:
+        if not PARTICIPANT_ID.fullmatch(self.participant):
+            raise ValueError(
+                f"participant id must be letters, digits, - or _ (it names a directory), got {self.participant!r}"
+            )
+        if self.group not in ("A", "B", "C"):
+            raise ValueError(f"group must be A, B or C, got {self.group!r}")
+        if not self.tasks or any(t not in (1, 2, 3) for t in self.tasks) or len(set(self.tasks)) != len(self.tasks):
+            raise ValueError(f"tasks must be distinct tasks out of 1, 2, 3, got {self.tasks}")
+        if self.trials < 1:
+            raise ValueError(f"trials per task must be at least 1, got {self.trials}")
+        if not math.isfinite(self.baseline_s) or self.baseline_s < 0:
+            raise ValueError(f"the baseline must be finite and at least 0 s, got {self.baseline_s}")
+
 
 class SessionRunner:
     def __init__(self, opts: SessionOptions, backend, say: Say = print, ask: Ask = input) -> None:
-        self.opts, self.backend, self.say, self.ask = opts, backend, say, ask
+        self.opts, self.backend, self.say = opts, backend, say
+
+        def answer(prompt: str) -> str:
+            try:
+                return ask(prompt)
+            except EOFError:  # stdin closed (a script, a service): nobody is there to answer
+                raise SessionError(
+                    "no one to answer (the input is closed); give the answers with --answers FILE, or run it in a "
+                    "terminal; the steps done so far are kept"
+                ) from None
+
+        self.ask = answer
         self.dir = opts.out / "sessions" / opts.participant
         self.state_path = self.dir / "session.json"
         self.state: SessionState = open_session(

@@ -35,3 +35,35 @@ def test_a_damaged_session_file_is_refused_with_a_way_out(tmp_path):
     path.write_text('{"participant": "P01"')
     with pytest.raises(SessionError, match="move it away"):
         SessionState.load(path)
+
+
+def test_session_options_refuse_what_cannot_be_a_session(tmp_path):
+    from services.session.runner import SessionOptions
+
+    bad = {
+        "participant": ("", "participant id must be"),
+        "group": ("D", "group must be A, B or C"),
+        "tasks": ([1, 4], "tasks must be distinct tasks out of 1, 2, 3"),
+        "trials": (0, "trials per task must be at least 1"),
+        "baseline_s": (float("nan"), "the baseline must be finite"),
+    }
+    good = dict(participant="P07", group="C", out=tmp_path)
+    SessionOptions(**good)
+    SessionOptions(**(good | {"participant": "lab-3_P07"}))
+    for field, (value, message) in bad.items():
+        with pytest.raises(ValueError, match=message):
+            SessionOptions(**(good | {field: value}))
+    with pytest.raises(ValueError, match="it names a directory"):
+        SessionOptions(**(good | {"participant": "../P07"}))
+
+
+def test_a_prompt_with_no_one_to_answer_stops_the_session_with_a_way_out(tmp_path):
+    from services.session.runner import SessionOptions, SessionRunner
+
+    def closed(_prompt: str) -> str:
+        raise EOFError
+
+    runner = SessionRunner(SessionOptions(participant="P07", group="C", out=tmp_path), None, say=lambda _m: None,
+                           ask=closed)  # fmt: skip
+    with pytest.raises(SessionError, match="give the answers with --answers FILE"):
+        runner.run()  # the first step (consent) asks
