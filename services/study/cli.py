@@ -173,3 +173,7 @@ def run(args: argparse.Namespace) -> int:
     except (DatasetError, OptionError) as exc:
         print(f"asa analyze {args.analysis}: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the output directory: a file in the way, no permission, a full disk
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"asa analyze {args.analysis}: cannot write the results{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2

@@ -102,3 +102,11 @@ def test_report_without_surveys_or_predictions_still_reports_proportions(study_d
     assert _analyze(["report", str(tmp_path)]) == 0
     assert "estimation: skipped" in capsys.readouterr().out
     assert "Table II" in (tmp_path / "analysis" / "report.md").read_text()
+
+
+def test_an_output_directory_that_cannot_be_made_exits_2_naming_it(study_dir, tmp_path, capsys):
+    in_the_way = tmp_path / "report.txt"
+    in_the_way.write_text("not a directory")
+    assert _analyze(["report", str(study_dir), "--out", str(in_the_way)]) == 2
+    err = capsys.readouterr().err
+    assert f"cannot write the results ({in_the_way})" in err and "Traceback" not in err
