@@ -4,6 +4,7 @@ exactly as `asa calibrate camera` writes them for a real camera (the perception 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from common.labels import PAIRS
@@ -48,6 +49,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    for path in write_sim_calibrations(args.out):
+    try:
+        paths = write_sim_calibrations(args.out)
+    except OSError as exc:  # a file in the way of the directory, no permission
+        print(f"asa sim calibration: cannot write to {args.out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    for path in paths:
         print(f"wrote {path}")
     return 0

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import multiprocessing
 import shutil
 import sys
@@ -24,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from common import keys
+from common.argtypes import non_negative_seconds, positive_int, task_list
 from common.bus import Bus, InProcNetwork, Mode
 from common.labels import GROUPS
 from common.messages import (
@@ -432,47 +432,20 @@ def participants(n: int) -> list[tuple[str, str]]:
     return [(f"P{i + 1:02d}", GROUPS[i % len(GROUPS)]) for i in range(n)]
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
-def _task_list(text: str) -> str:
-    tasks = [t.strip() for t in text.split(",")]
-    if not tasks or any(t not in ("1", "2", "3") for t in tasks) or len(set(tasks)) != len(tasks):
-        raise argparse.ArgumentTypeError(f"must be distinct tasks out of 1, 2, 3, comma-separated; got {text!r}")
-    return ",".join(tasks)
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"must be finite and at least 0 s, got {text}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--participants", type=_positive_int, default=30, help="participants, balanced over groups A/B/C"
+        "--participants", type=positive_int, default=30, help="participants, balanced over groups A/B/C"
     )
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True, help="study directory to write (resumable)")
-    parser.add_argument("--tasks", type=_task_list, default="1,2,3", help="comma-separated tasks (default 1,2,3)")
-    parser.add_argument("--trials", type=_positive_int, default=3, help="trials per task (default 3)")
+    parser.add_argument("--tasks", type=task_list, default="1,2,3", help="comma-separated tasks (default 1,2,3)")
+    parser.add_argument("--trials", type=positive_int, default=3, help="trials per task (default 3)")
     parser.add_argument(
-        "--jobs", type=_positive_int, default=max(1, multiprocessing.cpu_count()), help="parallel participants"
+        "--jobs", type=positive_int, default=max(1, multiprocessing.cpu_count()), help="parallel participants"
     )
     parser.add_argument(
         "--baseline-s",
-        type=_seconds,
+        type=non_negative_seconds,
         default=0.0,
         help="a neutral-state baseline at rest before the first trial (s; 0 = none)",
     )

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from common import keys
+from common.argtypes import non_negative_seconds
 from common.bus import InProcNetwork
 from common.config import load_config
 from common.messages import AffectEstimate
@@ -54,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--recording", type=Path, nargs="+", required=True, help="recording file(s) (.mcap)")
     parser.add_argument("--model", type=Path, default=None, help="fusion ONNX (default: the estimator's config)")
     parser.add_argument("--operator", default="p01", help="the operator id the estimates carry")
-    parser.add_argument("--tolerance-s", type=float, default=3.0)
+    parser.add_argument("--tolerance-s", type=non_negative_seconds, default=3.0)
     parser.add_argument("--out", type=Path, default=None, help="write estimation.json here")
 
 

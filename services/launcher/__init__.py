@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from common import keys
+from common.argtypes import positive_seconds
 from common.bus import open_zenoh
 from common.config import BusConfig, ConfigError, ServiceConfig, load_config
 from common.labels import GROUPS
@@ -30,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--for",
         dest="duration_s",
-        type=float,
+        type=positive_seconds,
         default=None,
         metavar="SECONDS",
         help="stop after this many seconds (default: run until Ctrl-C)",

@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.argtypes import positive_int
 from common.labels import AFFECT_CATEGORIES, CATEGORY_OF, GROUPS
 from sim.annotation import AnnotationRow, annotate, flag_moments
 from sim.operator.affect import AffectContext, AffectProcess, StateTimeline
@@ -343,7 +344,7 @@ def _print_shares(group: str, rows: Sequence[AnnotationRow], durations: dict[tup
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sim.operator.calibrate", description=__doc__.split("\n")[0])
-    parser.add_argument("--participants", type=int, default=10, help="participants per group")
+    parser.add_argument("--participants", type=positive_int, default=10, help="participants per group")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--groups", nargs="+", default=list(GROUPS), choices=GROUPS)
     parser.add_argument("--config", default=None, help="operator TOML (default sim/config/operator.toml)")
@@ -351,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--world", action="store_true", help="group A in the simulator itself, as `asa sim study` runs it (slower)"
     )
-    parser.add_argument("--jobs", type=int, default=1, help="parallel participants (--world)")
+    parser.add_argument("--jobs", type=positive_int, default=1, help="parallel participants (--world)")
     args = parser.parse_args(argv)
     config = load_operator_config(args.config, args.set)
     print("group  productive  neutral  adverse   (paper)      adverse T1 / T2 / T3")

@@ -78,7 +78,7 @@ def test_the_cli_refuses_impossible_study_sizes_tasks_and_baselines(tmp_path, ca
         ("--trials", "two"): "--trials: 'two' is not a whole number",
         ("--jobs", "0"): "--jobs: must be at least 1, got 0",
         ("--tasks", "1,4"): "--tasks: must be distinct tasks out of 1, 2, 3",
-        ("--baseline-s", "-5"): "--baseline-s: must be finite and at least 0 s",
+        ("--baseline-s", "-5"): "--baseline-s: must be at least 0 s",
     }
     for (flag, value), message in cases.items():
         with pytest.raises(SystemExit) as exit_:
