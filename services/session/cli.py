@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+from common.argtypes import non_negative_seconds, positive_int, task_list
 from services.session.protocol import SessionError
 from services.session.runner import SessionOptions, SessionRunner, load_answers
 
@@ -22,9 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     where.add_argument("--sim", action="store_true", help="on the simulator's batch stack (default)")
     where.add_argument("--live", action="store_true", help="on the live system over Zenoh (the lab or `asa up`)")
     p.add_argument("--seed", type=int, default=1, help="simulator seed (the simulated participant)")
-    p.add_argument("--tasks", default="1,2,3", help="comma-separated tasks (default 1,2,3)")
-    p.add_argument("--trials", type=int, default=3, help="trials per task (default 3)")
-    p.add_argument("--baseline-s", type=float, default=60.0, help="neutral-state baseline at rest (s)")
+    p.add_argument("--tasks", type=task_list, default="1,2,3", help="comma-separated tasks (default 1,2,3)")
+    p.add_argument("--trials", type=positive_int, default=3, help="trials per task (default 3)")
+    p.add_argument("--baseline-s", type=non_negative_seconds, default=60.0, help="neutral-state baseline at rest (s)")
     p.add_argument("--adapt", action="store_true", help="adapt the estimator to the participant after each task")
     p.add_argument("--no-normalize", action="store_true", help="keep the estimator unnormalised after the baseline")
     p.add_argument("--answers", type=Path, help="JSON of scripted answers: consent, continue, surveys by task")
