@@ -15,7 +15,7 @@ from common.bus import InProcNetwork
 from common.config import load_config
 from common.messages import AffectEstimate
 from common.runtime import start_batch
-from services.recorder.reader import UnreadableRecording, check_recording, read_metadata, read_recording
+from services.recorder.reader import read_metadata, read_recording, recordings_problem
 from services.recorder.replay import schedule_batch, select
 from services.study.estimation import estimation_json, evaluate_methods
 from services.study.export import collect
@@ -60,15 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    missing = [str(p) for p in args.recording if not p.exists()]
-    if missing:
-        print(f"asa eval: no such recording: {', '.join(missing)}", file=sys.stderr)
-        return 2
-    try:
-        for path in args.recording:
-            check_recording(path)
-    except UnreadableRecording as exc:
-        print(f"asa eval: {exc}", file=sys.stderr)
+    problem = recordings_problem(list(args.recording))
+    if problem:
+        print(f"asa eval: {problem}", file=sys.stderr)
         return 2
     rows = collect(r.message for r in read_recording(list(args.recording)))
     for estimate in rerun_estimates(list(args.recording), args.model, args.operator):

@@ -32,6 +32,19 @@ def check_recording(path: Path | str) -> None:
         raise UnreadableRecording(f"{path}: not an MCAP recording (it does not begin with the MCAP magic bytes)")
 
 
+def recordings_problem(paths: list[Path]) -> str | None:
+    """What keeps `paths` from being read as recordings (the missing ones, else the first unreadable), or None."""
+    missing = [str(p) for p in paths if not Path(p).exists()]
+    if missing:
+        return f"no such recording: {', '.join(missing)}"
+    try:
+        for path in paths:
+            check_recording(path)
+    except UnreadableRecording as exc:
+        return str(exc)
+    return None
+
+
 @dataclass(frozen=True, slots=True)
 class RecordedMessage:
     key: str

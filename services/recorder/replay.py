@@ -14,7 +14,7 @@ from common.bus.keyexpr import intersects
 from common.codec import parse_encoding
 from common.config import BusConfig
 from common.messages import message_type
-from services.recorder.reader import RecordedMessage, UnreadableRecording, check_recording, read_recording
+from services.recorder.reader import RecordedMessage, read_recording, recordings_problem
 
 
 def _remap(key: str, site: str | None) -> str:
@@ -107,15 +107,9 @@ def run(args: argparse.Namespace) -> int:
     if args.speed is not None and args.speed <= 0:
         print(f"asa replay: --speed must be > 0, got {args.speed}", file=sys.stderr)
         return 2
-    missing = [str(f) for f in args.files if not f.exists()]
-    if missing:
-        print(f"asa replay: no such recording: {', '.join(missing)}", file=sys.stderr)
-        return 2
-    try:
-        for path in args.files:
-            check_recording(path)
-    except UnreadableRecording as exc:
-        print(f"asa replay: {exc}", file=sys.stderr)
+    problem = recordings_problem(list(args.files))
+    if problem:
+        print(f"asa replay: {problem}", file=sys.stderr)
         return 2
     bus = open_zenoh(BusConfig(site=args.site or "replay", connect=[args.connect]))
     try:

@@ -89,17 +89,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from services.recorder.reader import UnreadableRecording, check_recording, read_recording
+    from services.recorder.reader import read_recording, recordings_problem
 
-    missing = [str(p) for p in args.recordings if not p.exists()]
-    if missing:
-        print(f"asa export-study: no such recording: {', '.join(missing)}", file=sys.stderr)
-        return 2
-    try:
-        for path in args.recordings:
-            check_recording(path)
-    except UnreadableRecording as exc:
-        print(f"asa export-study: {exc}", file=sys.stderr)
+    problem = recordings_problem(list(args.recordings))
+    if problem:
+        print(f"asa export-study: {problem}", file=sys.stderr)
         return 2
     rows = collect(r.message for r in read_recording(list(args.recordings)))
     ds = rows.dataset()
