@@ -11,9 +11,14 @@ from tests.security.lab import TlsRouter, put_until
 ENC = "application/octet-stream"
 
 
+MARKERS = 10  # rounds of puts seen arriving on the open key before a key's silence counts as a denial
+
+
 def _delivered(router: TlsRouter, publisher_role: str, key: str) -> bool:
-    """Whether `publisher_role`'s put on `key` reaches a subscriber. A marker on an allowed key, put after it
-    on the same session, proves the session's earlier puts had their chance to arrive."""
+    """Whether `publisher_role`'s put on `key` reaches a subscriber. The put is repeated with a marker on an open
+    key after it: `key` arriving ends it; otherwise MARKERS markers must arrive first. One marker is not enough:
+    the two subscriptions reach the publisher separately, and a put before its key's subscription got there was
+    dropped at the publisher while the marker behind it went through (seen once in CI)."""
     marker = keys.health(router.site, "acl-marker")  # health/** is open to every identity
     seen: dict[str, list[bytes]] = {key: [], marker: []}
     with router.client("coordinator-host") as rx, router.client(publisher_role) as tx:
@@ -24,7 +29,8 @@ def _delivered(router: TlsRouter, publisher_role: str, key: str) -> bool:
             tx.publish_raw(key, ENC, publisher_role.encode())
             tx.publish_raw(marker, ENC, b"marker")
 
-        assert put_until(put, lambda: bool(seen[marker])), "the marker on an allowed key never arrived"
+        arrived = put_until(put, lambda: bool(seen[key]) or len(seen[marker]) >= MARKERS, timeout_s=10.0)
+        assert arrived, f"the marker on an open key arrived {len(seen[marker])} times, not {MARKERS}"
     return bool(seen[key])
 
 
