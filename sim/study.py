@@ -510,12 +510,20 @@ def run(args: argparse.Namespace) -> int:
     return 0 if summary["participants"] else 1
 
 
-def run_benchmark(participants: int = 2, tasks: str = "1,2,3", trials: int = 1) -> dict:
-    """`asa bench study`: a small batch study timed end to end (2 cores), then the analysis on it; the full
-    study's wall time (30 participants × 3 tasks × 3 trials) is extrapolated from the simulated-seconds rate.
+FULL_STUDY = (30, "1,2,3", 3)  # participants, tasks, trials per task: the paper's study
+
+
+def run_benchmark(participants: int = 2, tasks: str = "1,2,3", trials: int = 1, *, full: bool = False) -> dict:
+    """`asa bench study`: `wall_s` is the wall time of the full study (30 participants × 3 tasks × 3 trials) on
+    this machine's cores. By default it is extrapolated from a small batch study timed end to end (its own wall
+    time is `sample_wall_s`), from the simulated seconds per core-second; with `full` (`asa bench study
+    --full-study`, ~20 min) the whole study runs and is measured. Then the analysis on it is timed.
     Every task is in the sample: their trials differ in length and cost (task 1 alone ran faster per simulated
     second than the mix, and task 3 slower when it never completed)."""
     import tempfile
+
+    if full:
+        participants, tasks, trials = FULL_STUDY
 
     from services.study.dataset import load_dataset
     from services.study.estimation import evaluate_methods
@@ -537,14 +545,21 @@ def run_benchmark(participants: int = 2, tasks: str = "1,2,3", trials: int = 1) 
     # a few participants of unequal length leave a core idle at the end, which 30 of them, shared out as each
     # one ends, hardly do: the full study's rate is each participant's own rate on a core times the cores
     per_core = summary["simulated_s"] / summary["participant_wall_s"]
-    full_simulated_s = 30 * 9 * summary["simulated_s"] / max(1, summary["trials"])
+    n, full_tasks, k = FULL_STUDY
+    full_simulated_s = n * len(full_tasks.split(",")) * k * summary["simulated_s"] / max(1, summary["trials"])
+    estimate = round(full_simulated_s / (per_core * args.jobs), 0)
+    whole = (participants, tasks, trials) == FULL_STUDY
     return {
-        "wall_s": round(wall, 1),
+        "wall_s": round(wall, 1) if whole else estimate,
+        "wall_s_basis": "measured: the whole study ran"
+        if whole
+        else f"extrapolated from {participants} participants × tasks {tasks} × {trials} trial(s), per core",
+        "sample_wall_s": round(wall, 1),
         "participants": participants,
         "jobs": args.jobs,
         "simulated_s": summary["simulated_s"],
         "simulated_s_per_wall_s": round(summary["simulated_s"] / wall, 2),
         "simulated_s_per_core_s": round(per_core, 2),
-        "full_study_wall_s_estimate": round(full_simulated_s / (per_core * args.jobs), 0),
+        "full_study_wall_s_estimate": estimate,
         "analysis_s": round(analysis, 2),
     }

@@ -67,8 +67,9 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark(
         "study",
         "sim.study:run_benchmark",
-        {"full_study_wall_s_estimate": ("<=", 900.0)},
-        baseline="2 participants × tasks 1–3 measured; 30 × 9 trials extrapolated from their rate per core",
+        {"wall_s": ("<=", 900.0)},
+        baseline="2 participants × tasks 1–3 measured, 30 × 9 trials extrapolated from their rate per core "
+        "(--full-study: the whole study measured)",
     ),
     Benchmark(
         "sim-world",
@@ -101,6 +102,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     names = [b.name for b in BENCHMARKS]
     parser.add_argument("names", nargs="*", metavar="NAME", help=f"benchmarks to run (default: all of {names})")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    parser.add_argument(
+        "--full-study", action="store_true", help="study: run and time the whole 30-participant study (~20 min)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -114,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
     for bench in chosen:
         print(f"running {bench.name} …", file=sys.stderr, flush=True)
         with contextlib.redirect_stdout(sys.stderr):  # a benchmark's own prints must not break --json's object
-            figures = bench.load()()
+            options = {"full": True} if bench.name == "study" and getattr(args, "full_study", False) else {}
+            figures = bench.load()(**options)
         results[bench.name] = {"figures": figures, "targets": evaluate(bench, figures), "baseline": bench.baseline}
     if args.json:
         if len(chosen) == 1:  # `asa bench bus --json` prints that benchmark's figures at the top level
