@@ -118,7 +118,8 @@ class SimSession:
         self.trials_run = 0
         self.state = "neutral"
         self.drive: PhysioDrive | None = None
-        self._last = {"signal": t0_ns, "camera": t0_ns, "face": t0_ns, "arm": t0_ns, "hr": t0_ns}
+        self._next_frame = dict.fromkeys(("signal", "camera", "face", "arm", "hr"), 1)  # per stream: frame k is due
+        # at t0 + k/rate
         self._beats: dict[str, list[int]] = {s: [] for s in SIDES}
         self._master_cmd_ns: dict[str, int] = dict.fromkeys(PAIRS, 0)
         self._assists: dict[str, str] = {}  # pair → episode id while the robot drives it
@@ -398,12 +399,16 @@ class SimSession:
 
     # sensors and cameras
     def _due(self, name: str, rate_hz: float, t_ns: int) -> bool:
+        """Whether stream `name` emits at this step. Its k-th frame is due at t0 + k/rate and goes out at the
+        first step at or after that (frames a long step skipped over are dropped), so a stream whose period is
+        not a multiple of the step keeps its rate: 15 Hz at 100 Hz steps, not one frame every 7 steps (14.3 Hz)."""
         if rate_hz <= 0:
             return False  # a stream switched off (a calibration run needs neither cameras nor signals)
-        if t_ns - self._last[name] >= NS_PER_S / rate_hz - 1:
-            self._last[name] = t_ns
-            return True
-        return False
+        since = t_ns - self.t0_ns
+        if since < self._next_frame[name] * NS_PER_S / rate_hz - 1:
+            return False
+        self._next_frame[name] = math.floor((since + 1) * rate_hz / NS_PER_S) + 1
+        return True
 
     def _fault(self, device: str) -> str | None:
         """A fault injected on `device` now: polar-<side> disconnect/flatline/clipping/dropout, radar silent,

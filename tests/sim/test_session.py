@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from common.images import decode_face_frame, decode_rgbd
@@ -41,6 +43,17 @@ def test_the_session_emits_every_device_stream_and_task_events():
     assert any(e.kind == "progress" for e in events), "the operator grasps the first block within 20 s"
     states = [m for k, m in out if isinstance(m, ArmState) and k.endswith("/left/master/joints")]
     assert len(states) == 2000 and states[-1].role == "master"
+
+
+def test_streams_keep_their_rates_when_the_step_does_not_divide_their_period():
+    # 100 Hz steps: a 15 Hz camera's period (66.7 ms) and a 6 Hz face camera's (166.7 ms) fall between steps
+    plan = SessionPlan(site="t", tasks=(1,), trials_per_task=1, camera_hz=15.0, face_hz=6.0)
+    _s, out = _run(plan, 4.0)
+    frames = [m for _, m in out if isinstance(m, RgbdFrame)]
+    faces = [m for _, m in out if isinstance(m, FaceFrame)]
+    assert len(frames) == 60 and len(faces) == 24
+    gaps_ms = {round((b.t_ns - a.t_ns) / 1e6) for a, b in itertools.pairwise(frames)}
+    assert gaps_ms == {60, 70}  # each frame at the first step at or after its due time k/15 s
 
 
 def test_pmd_frames_decode_with_the_sensor_hubs_decoder_at_the_verity_rates():
