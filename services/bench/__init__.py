@@ -62,7 +62,8 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "sim",
         "sim.bench_session:run_benchmark",
         {"realtime_factor": (">=", 60.0)},
-        baseline="one participant's session alone: signals, face 10 Hz, RGB-D 15 Hz, slaves following masters",
+        baseline="one participant's whole session (tasks 1–3 × 3 trials) alone: signals, face 10 Hz, RGB-D 15 Hz, "
+        "slaves following masters",
     ),
     Benchmark(
         "study",

@@ -1,0 +1,16 @@
+"""`asa bench sim` reports its figures and what it simulated (no timing is asserted)."""
+
+from sim.bench_session import run_benchmark
+
+
+def test_sample_of_the_session_reports_every_stream_and_the_rate():
+    figures = run_benchmark(simulated_s=2.0)
+    assert figures["simulated_s"] == 2.0
+    assert figures["completed"] is False  # a 2 s sample ends before the session does
+    msgs = figures["messages"]
+    # 4 arms at 100 Hz, face 10 Hz, RGB-D 15 Hz: 15 frames a second though 100 Hz steps do not divide its period
+    assert msgs["ArmState"] == 4 * 200
+    assert msgs["FaceFrame"] == 20
+    assert msgs["RgbdFrame"] == 30
+    assert msgs["BleNotification"] > 0 and msgs["SerialBytes"] > 0
+    assert figures["realtime_factor"] > 0.0 and figures["peak_rss_bytes"] > 10_000_000
