@@ -21,6 +21,7 @@ from common.messages import AffectEstimate, AssistEvent, ControlMode, Health, Jo
 
 _MODE_NAMES = ("manual", "aligning", "assist", "holding", "stopped")  # the arm controller's mode_<pair> codes
 _MAX_SAMPLES = 20_000  # latency samples kept per stage (bounded: a long run keeps the newest)
+SETTLE_S = 5.0  # a service's health reports from its first seconds (model loads, connecting) are not its usage
 
 
 def percentiles(values: list[float] | deque[float]) -> dict[str, float | None]:
@@ -32,6 +33,28 @@ def percentiles(values: list[float] | deque[float]) -> dict[str, float | None]:
         "p99": round(float(np.percentile(arr, 99)), 3),
         "n": len(arr),
     }
+
+
+@dataclass
+class _Usage:
+    """A service's CPU and memory over the run, from its health reports once it has settled. Each report's
+    cpu_percent covers the time since the one before, so their mean is the run's mean."""
+
+    reports: int = 0
+    cpu_sum: float = 0.0
+    cpu_max: float = 0.0
+    rss_peak_bytes: int = 0
+
+    def add(self, m: Health) -> None:
+        self.rss_peak_bytes = max(self.rss_peak_bytes, m.rss_bytes)
+        if m.uptime_s < SETTLE_S:
+            return
+        self.reports += 1
+        self.cpu_sum += m.cpu_percent
+        self.cpu_max = max(self.cpu_max, m.cpu_percent)
+
+    def mean_cpu(self, fallback: float) -> float:
+        return round(self.cpu_sum / self.reports, 1) if self.reports else fallback
 
 
 @dataclass
@@ -66,6 +89,7 @@ class StackMonitor:
         self.aborts: Counter[str] = Counter()
         self.modes: dict[str, str] = {}
         self.health: dict[str, Health] = {}
+        self.usage: dict[str, _Usage] = {}
         self.alive: dict[str, bool] = {}
         self.trials_done = 0
         sub = bus.subscribe
@@ -134,6 +158,7 @@ class StackMonitor:
     def _on_health(self, _k: str, m: Health) -> None:
         with self._lock:
             self.health[m.service] = m
+            self.usage.setdefault(m.service, _Usage()).add(m)
             if m.service == "arm_controller":  # modes change rarely: the health report carries the current one
                 for pair in ("left", "right"):
                     code = m.extra.get(f"mode_{pair}")
@@ -175,7 +200,9 @@ class StackMonitor:
             services = {
                 name: {
                     "rss_mb": round(h.rss_bytes / 1e6, 1),
-                    "cpu_percent": h.cpu_percent,
+                    "rss_mb_peak": round(max(self.usage[name].rss_peak_bytes, h.rss_bytes) / 1e6, 1),
+                    "cpu_percent": self.usage[name].mean_cpu(h.cpu_percent),  # the run's mean (DESIGN §7)
+                    "cpu_percent_max": max(self.usage[name].cpu_max, h.cpu_percent),
                     "drops": sum(h.drops.values()),
                     "decode_errors": sum(h.decode_errors.values()),
                     "loop_lag_p99_ms": h.loop_lag_p99_ms,
@@ -222,8 +249,8 @@ def format_summary(s: dict) -> str:
         lines.append("relay: " + ", ".join(f"{pair} {hz:.0f} Hz" for pair, hz in s["relay_hz"].items()))
     for name, h in s["services"].items():
         lines.append(
-            f"  {name}: {h['rss_mb']} MB, {h['cpu_percent']}% CPU, {h['drops']} dropped, "
-            f"{h['decode_errors']} undecodable"
+            f"  {name}: {h['rss_mb']} MB (peak {h['rss_mb_peak']}), {h['cpu_percent']}% CPU mean "
+            f"(max {h['cpu_percent_max']}% in a report), {h['drops']} dropped, {h['decode_errors']} undecodable"
         )
     if s.get("recording"):
         lines.append(f"recording: {s['recording']}")
