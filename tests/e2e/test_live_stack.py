@@ -120,9 +120,18 @@ def test_killing_the_estimator_leaves_the_arms_manual_the_coordinator_reports_it
             h = seen["health"].get("coordinator")
             return h if h is not None and h.t_ns > t_kill and "estimator not alive" in h.status else None
 
-        wait_until(outage, 10, "the coordinator reporting the estimator's outage")
-        arm = wait_until(lambda: (h := seen["health"].get("arm_controller")) and h.t_ns > t_kill and h, 10)
-        assert arm.extra["mode_left"] in (0.0, 1.0) and arm.extra["mode_right"] in (0.0, 1.0)  # manual / aligning
+        reported = wait_until(outage, 10, "the coordinator reporting the estimator's outage")
+
+        # an episode already under way at the kill (the scripted stress triggers them early) runs to its end; then
+        # both pairs are manual (or aligning) and stay so: no estimates, no new episode
+        def manual() -> Health | None:
+            h = seen["health"].get("arm_controller")
+            ok = h is not None and h.t_ns > t_kill
+            return h if ok and h.extra["mode_left"] in (0.0, 1.0) and h.extra["mode_right"] in (0.0, 1.0) else None
+
+        wait_until(manual, 40, "both pairs back in manual after the kill")
+        triggered = [e for e in seen["events"] if e.state == "triggered" and e.t_ns > reported.t_ns]
+        assert triggered == [], "the coordinator opened an episode with the estimator gone"
         before = seen["estimates"]
         site.spawn("estimator2", [sys.executable, "-m", "services.cli", "estimator", "--config",
                                   str(REPO / "deploy/config/estimator.toml"), *site.service_args()])  # fmt: skip
