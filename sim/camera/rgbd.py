@@ -82,7 +82,6 @@ class RgbdCamera:
         self._ids = np.zeros(low, np.uint8)
         self._mask = np.zeros(low, np.uint8)
         self._labels: list[np.ndarray] = []
-        self._outlines: dict[Capsule, raster.Outline | None] = {}  # the last frame's moving capsules
         self._low_noise = tuple(np.ascontiguousarray(n[ds // 2 :: ds, ds // 2 :: ds]) for n in self._noise_u8)
         self._table: tuple[TableTop, _Layer] | None = None
         self._fixed: tuple[tuple[TableTop, tuple[Body, ...]], _Layer] | None = None
@@ -207,12 +206,7 @@ class RgbdCamera:
         centre = (ds - 1) / 2.0  # a block's centre in full-resolution pixels, from its first pixel
         intrinsics = (c.fx / ds, c.fy / ds, (c.ppx - centre) / ds, (c.ppy - centre) / ds)
         size = self._low_z.shape
-        # a capsule that has not moved since the last frame (the resting arm's links) keeps its outline
-        last, outlines = self._outlines, []
-        for cap in caps:
-            o = last[cap] if cap in last else raster.outline(cap, self._T_cam_world, intrinsics, size, self._light)
-            outlines.append(o)
-        self._outlines = dict(zip(caps, outlines, strict=True))
+        outlines = [raster.outline(cap, self._T_cam_world, intrinsics, size, self._light) for cap in caps]
         while len(self._labels) < len(caps):
             self._labels.append(np.full(size, len(self._labels) + 1, np.uint8))
         for k, o in enumerate(outlines):
