@@ -118,8 +118,8 @@ class SimSession:
         self.trials_run = 0
         self.state = "neutral"
         self.drive: PhysioDrive | None = None
-        self._next_frame = dict.fromkeys(("signal", "camera", "face", "arm", "hr"), 1)  # per stream: frame k is due
-        # at t0 + k/rate
+        # per stream, the number k of its next frame, due at t0 + k/rate (`_due`)
+        self._next_frame = dict.fromkeys(("signal", "camera", "face", "arm", "hr"), 1)
         self._beats: dict[str, list[int]] = {s: [] for s in SIDES}
         self._master_cmd_ns: dict[str, int] = dict.fromkeys(PAIRS, 0)
         self._assists: dict[str, str] = {}  # pair → episode id while the robot drives it
