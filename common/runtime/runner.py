@@ -78,6 +78,13 @@ def run_live(cls: type[Service], cfg: ServiceConfig) -> int:
     A ValueError or FileNotFoundError while the service is built or started is its configuration (a rate out of
     range, a model file missing): logged as one line, and the exit code is EXIT_CONFIG, which neither `asa up`
     nor the systemd units restart."""
+    try:
+        return _serve(cls, cfg)
+    finally:
+        _release_frozen()
+
+
+def _serve(cls: type[Service], cfg: ServiceConfig) -> int:
     name = service_name(cls, cfg)
     setup_logging(name, cfg.runtime.log_level, cfg.runtime.log_format)
     bus = open_zenoh(cfg.bus)
@@ -128,6 +135,14 @@ def run_live(cls: type[Service], cfg: ServiceConfig) -> int:
             bus.close()
     log.info("%s stopped", name)
     return 0
+
+
+def _release_frozen() -> None:
+    """Collects what `gc.freeze()` kept once the service is gone, so that extension objects (the arm
+    controller's Ruckig planners) are destroyed before the interpreter shuts down, not leaked at exit (nanobind
+    prints a page of "leaked instance" warnings for each one)."""
+    gc.unfreeze()
+    gc.collect()
 
 
 def main_for(cls: type[Service], argv: Sequence[str] | None = None) -> int:
