@@ -9,12 +9,11 @@ import os
 import signal
 import sys
 import threading
-import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from common import keys
-from common.bus import InProcBus, InProcNetwork, open_zenoh
+from common.bus import Bus, InProcBus, InProcNetwork, open_zenoh
 from common.config import EXIT_CONFIG, ConfigError, ServiceConfig, load_config
 from common.runtime.batch import BatchContext
 from common.runtime.health import HealthReporter, LoopLag
@@ -54,22 +53,31 @@ def _watchdog(timeout_s: float) -> None:
     t.start()
 
 
-def _stop_with_parent(ctx: LiveContext, timeout_s: float) -> None:
-    """Under `asa up` (ASA_PARENT_PID set), a child stops when its launcher is gone: no orphans."""
+def _stop_with_parent(ctx: LiveContext, timeout_s: float) -> Callable[[], None]:
+    """Under `asa up` (ASA_PARENT_PID set), a child stops when its launcher is gone: no orphans. Returns what
+    ends the watch (the watching thread holds the context, and through it the service, until it returns)."""
     parent = os.environ.get("ASA_PARENT_PID")
     if not parent or not parent.isdigit():
-        return
+        return lambda: None
+    done = threading.Event()
 
     def watch() -> None:
-        while not ctx.stopping:
+        while not ctx.stopping and not done.is_set():
             if os.getppid() != int(parent):
                 log.warning("launcher (pid %s) is gone; stopping", parent)
                 _watchdog(timeout_s)
                 ctx.stop()
                 return
-            time.sleep(0.5)
+            done.wait(0.5)
 
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+    thread = threading.Thread(target=watch, name="parent-watch", daemon=True)
+    thread.start()
+
+    def end() -> None:
+        done.set()
+        thread.join(timeout=1.0)
+
+    return end
 
 
 def run_live(cls: type[Service], cfg: ServiceConfig) -> int:
@@ -97,9 +105,17 @@ def _serve(cls: type[Service], cfg: ServiceConfig) -> int:
             _watchdog(cfg.runtime.shutdown_timeout_s)
         ctx.stop()
 
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
-    _stop_with_parent(ctx, cfg.runtime.shutdown_timeout_s)
+    handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
+    end_watch = _stop_with_parent(ctx, cfg.runtime.shutdown_timeout_s)
+    try:
+        return _run(cls, cfg, name, bus, ctx, lag)
+    finally:  # nothing that outlives this call may hold the context (see `_release_frozen`)
+        end_watch()
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+
+
+def _run(cls: type[Service], cfg: ServiceConfig, name: str, bus: Bus, ctx: LiveContext, lag: LoopLag) -> int:
     service: Service | None = None
     try:
         service = cls(cfg)

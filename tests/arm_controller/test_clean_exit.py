@@ -2,6 +2,7 @@
 start-up heap, they outlived the interpreter and nanobind printed a page of "leaked instance" warnings into
 every arm controller log."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -14,7 +15,9 @@ def test_sigterm_exits_cleanly_without_leaked_extension_objects():
     config = str(REPO / "deploy/config/arm_controller.toml")
     argv = [sys.executable, "-m", "services.cli", "arm_controller", "--config", config,
             "--set", "bus.connect=[]", "--set", "bus.listen=[]"]  # fmt: skip
-    proc = subprocess.Popen(argv, cwd=REPO, stderr=subprocess.PIPE, text=True)
+    # as `asa up` starts it: ASA_PARENT_PID makes it watch its launcher (a thread that holds the service context)
+    env = {**os.environ, "ASA_PARENT_PID": str(os.getpid())}
+    proc = subprocess.Popen(argv, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True)
     lines = []
     deadline = time.monotonic() + 60
     assert proc.stderr is not None
