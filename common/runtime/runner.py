@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from common import keys
-from common.bus import Bus, InProcBus, InProcNetwork, open_zenoh
+from common.bus import InProcBus, InProcNetwork, open_zenoh
 from common.config import EXIT_CONFIG, ConfigError, ServiceConfig, load_config
 from common.runtime.batch import BatchContext
 from common.runtime.health import HealthReporter, LoopLag
@@ -108,49 +108,45 @@ def _serve(cls: type[Service], cfg: ServiceConfig) -> int:
     handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     end_watch = _stop_with_parent(ctx, cfg.runtime.shutdown_timeout_s)
     try:
-        return _run(cls, cfg, name, bus, ctx, lag)
+        service: Service | None = None
+        try:
+            service = cls(cfg)
+            service.start(ctx)
+        except (ValueError, FileNotFoundError) as exc:
+            log.error("%s cannot start: %s", name, exc)
+            log.debug("%s start-up failure", name, exc_info=True)
+            try:
+                if service is not None:
+                    service.stop()
+            finally:
+                bus.close()
+            return EXIT_CONFIG
+        try:
+            HealthReporter(ctx, service, lag, cfg.runtime.health_period_s)
+            bus.liveliness_token(keys.liveliness(bus.site, name))
+            # the start-up heap (models, tables, imports) never dies: keep it out of every later collection, whose
+            # pauses would otherwise land in the control loops and the estimate latency
+            gc.collect()
+            gc.freeze()
+            log.info(
+                "%s running on site %r (connect=%s listen=%s)",
+                name,
+                bus.site,
+                cfg.bus.connect_endpoints(),
+                cfg.bus.listen_endpoints(),
+            )
+            ctx.run()
+        finally:
+            try:
+                service.stop()
+            finally:
+                bus.close()
+        log.info("%s stopped", name)
+        return 0
     finally:  # nothing that outlives this call may hold the context (see `_release_frozen`)
         end_watch()
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
-
-
-def _run(cls: type[Service], cfg: ServiceConfig, name: str, bus: Bus, ctx: LiveContext, lag: LoopLag) -> int:
-    service: Service | None = None
-    try:
-        service = cls(cfg)
-        service.start(ctx)
-    except (ValueError, FileNotFoundError) as exc:
-        log.error("%s cannot start: %s", name, exc)
-        log.debug("%s start-up failure", name, exc_info=True)
-        try:
-            if service is not None:
-                service.stop()
-        finally:
-            bus.close()
-        return EXIT_CONFIG
-    try:
-        HealthReporter(ctx, service, lag, cfg.runtime.health_period_s)
-        bus.liveliness_token(keys.liveliness(bus.site, name))
-        # the start-up heap (models, tables, imports) never dies: keep it out of every later collection, whose
-        # pauses would otherwise land in the control loops and the estimate latency
-        gc.collect()
-        gc.freeze()
-        log.info(
-            "%s running on site %r (connect=%s listen=%s)",
-            name,
-            bus.site,
-            cfg.bus.connect_endpoints(),
-            cfg.bus.listen_endpoints(),
-        )
-        ctx.run()
-    finally:
-        try:
-            service.stop()
-        finally:
-            bus.close()
-    log.info("%s stopped", name)
-    return 0
 
 
 def _release_frozen() -> None:
