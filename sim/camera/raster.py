@@ -1,138 +1,204 @@
-"""Moving capsules (arm links, fingers) rasterised with OpenCV instead of ray-cast: they are most of the pixels
-that change between frames, and they need to look and occlude right, not be ray-exact.
+"""Moving capsules (arm links, fingers) rasterised instead of ray-cast: they are most of the pixels that change
+between frames, and they need to look and occlude right, not be ray-exact.
 
 A capsule's image is its two end discs and the band between them (projected radius f·r/√(z² − r²) at each
-end), filled as two circles and a quadrilateral. Its depth is a ramp along the projected axis between the Z at
-which the ray through each end's image meets the cylinder (r·D_z/sin θ before the axis, θ the angle between
-ray and axis), interpolated perspective-correct (1/Z is affine in the image) and clamped to the capsule's
-nearest Z and to its far end sphere's top. Across the axis it is flat, so a link's edge is drawn up to its
-radius in front of where it is. Each capsule is flat-shaded (Lambert at its surface normal that faces the
-camera).
+end): a pixel is covered when its centre lies in either disc, or over the axis segment within the radius
+interpolated between the ends. Its depth is a ramp along the projected axis between the Z at which the ray
+through each end's image meets the cylinder (r·D_z/sin θ before the axis, θ the angle between ray and axis),
+interpolated perspective-correct (1/Z is affine in the image) and clamped to the capsule's nearest Z and to
+its far end sphere's top. Across the axis it is flat, so a link's edge is drawn up to its radius in front of
+where it is. Each capsule is flat-shaded (Lambert at its surface normal that faces the camera).
+
+The pass runs at 1/downsample resolution against its own Z-buffer (overlaps are resolved there) and then
+paints each covered low-resolution pixel (one whose outline, grown by the distance from a block's centre to
+its farthest pixel centre, holds the block's centre) as a downsample×downsample block of the frame, against the frame's
+Z-buffer, with the fixed colour noise of the block's centre. It is one compiled loop (numba): in numpy it was
+~60 small array operations per capsule, a fifth of the simulator's time.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
-import cv2
+import numba
 import numpy as np
 
 from sim.camera.raycast import Light
 from sim.world import Capsule
 
-SHIFT = 4  # sub-pixel bits of the drawn outlines
-_ONE = 1 << SHIFT
-_ROWS = np.arange(4096, dtype=np.float32)[:, np.newaxis]  # pixel coordinates within a rectangle
-_COLS = np.arange(4096, dtype=np.float32)
 Rect = tuple[int, int, int, int]  # row0, row1, col0, col1 (half-open pixels)
 
 
-@dataclass(frozen=True, slots=True)
-class Outline:
-    """A capsule in the image: end centres (px), end radii (px), near-surface Z at the ends (m), shade."""
+class RasterPass:
+    """The capsule pass of one camera: its low-resolution Z-buffer and capsule ids (inf and 0 between frames),
+    and the colour noise at the centre of each downsample×downsample block (what it adds, what it takes)."""
 
-    rect: Rect
-    ends: tuple[float, float, float, float]  # u_a, v_a, u_b, v_b
-    radii: tuple[float, float]
-    z: tuple[float, float]  # where the ray through each end's image meets the cylinder (far up, for a steep link)
-    clamp: tuple[float, float]  # the capsule's nearest Z, and its far end sphere's top (or the farther end's Z)
-    shade: float
+    def __init__(
+        self, size: tuple[int, int], downsample: int, noise_u8: tuple[np.ndarray, np.ndarray], depth_scale: float
+    ) -> None:
+        h, w = size
+        if h % downsample or w % downsample:
+            raise ValueError(f"image {w}×{h} is not divisible by the downsample {downsample}")
+        self.downsample = downsample
+        self._low_z = np.full((h // downsample, w // downsample), np.inf, np.float32)
+        self._ids = np.zeros((h // downsample, w // downsample), np.int32)
+        half = downsample // 2
+        self._brighten, self._darken = (np.ascontiguousarray(n[half::downsample, half::downsample]) for n in noise_u8)
+        self._units = np.float32(1.0 / depth_scale)
 
-
-def outline(
-    cap: Capsule, T_cam_world: np.ndarray, intrinsics: tuple[float, float, float, float], size: tuple[int, int],
-    light: Light,
-) -> Outline | None:  # fmt: skip
-    """The capsule's image within an image of `size` (height, width); None when off-image or reaching the
-    camera plane (no overhead view has one)."""
-    fx, fy, ppx, ppy = intrinsics
-    (r00, r01, r02, tx), (r10, r11, r12, ty), (r20, r21, r22, tz) = T_cam_world[:3].tolist()
-    a = [r00 * cap.a[0] + r01 * cap.a[1] + r02 * cap.a[2] + tx, r10 * cap.a[0] + r11 * cap.a[1] + r12 * cap.a[2] + ty,
-         r20 * cap.a[0] + r21 * cap.a[1] + r22 * cap.a[2] + tz]  # fmt: skip
-    b = [r00 * cap.b[0] + r01 * cap.b[1] + r02 * cap.b[2] + tx, r10 * cap.b[0] + r11 * cap.b[1] + r12 * cap.b[2] + ty,
-         r20 * cap.b[0] + r21 * cap.b[1] + r22 * cap.b[2] + tz]  # fmt: skip
-    r = cap.radius
-    z_min = min(a[2], b[2]) - r
-    if z_min <= 1e-3:
-        return None
-    axis = [b[k] - a[k] for k in range(3)]
-    length = math.sqrt(axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2)
-    ux, uy, uz = (axis[0] / length, axis[1] / length, axis[2] / length) if length > 1e-9 else (0.0, 0.0, 1.0)
-    ends, radii, zs = [], [], []
-    for x, y, z in (a, b):
-        ends += [fx * x / z + ppx, fy * y / z + ppy]
-        radii.append(max(fx, fy) * r / math.sqrt(z * z - r * r))
-        norm = math.sqrt(x * x + y * y + z * z)
-        sin_theta = math.hypot(y * uz - z * uy, z * ux - x * uz, x * uy - y * ux) / norm  # |D × u|
-        zs.append(max(z - r * (z / norm) / max(sin_theta, 1e-6), 1e-3))
-    ua, va, ub, vb = ends
-    h, w = size
-    c0 = max(0, math.floor(min(ua - radii[0], ub - radii[1])) - 1)
-    c1 = min(w, math.ceil(max(ua + radii[0], ub + radii[1])) + 2)
-    r0 = max(0, math.floor(min(va - radii[0], vb - radii[1])) - 1)
-    r1 = min(h, math.ceil(max(va + radii[0], vb + radii[1])) + 2)
-    if r0 >= r1 or c0 >= c1:
-        return None
-    # the surface normal facing the camera: the view direction's part across the axis, towards the camera
-    mx, my, mz = ((a[k] + b[k]) / 2.0 for k in range(3))
-    along = mx * ux + my * uy + mz * uz
-    nx, ny, nz = ux * along - mx, uy * along - my, uz * along - mz
-    norm = max(math.sqrt(nx * nx + ny * ny + nz * nz), 1e-12)
-    lx, ly, lz = light.direction  # world frame: n_world = Rᵀ·n_cam
-    n_l = ((r00 * lx + r10 * ly + r20 * lz) * nx + (r01 * lx + r11 * ly + r21 * lz) * ny
-           + (r02 * lx + r12 * ly + r22 * lz) * nz) / norm  # fmt: skip
-    shade = light.ambient + light.diffuse * max(0.0, n_l)
-    z_max = max(zs[0], zs[1], max(a[2], b[2]) - r)
-    return Outline((r0, r1, c0, c1), (ua, va, ub, vb), (radii[0], radii[1]), (zs[0], zs[1]), (z_min, z_max), shade)
+    def draw(
+        self,
+        caps: Sequence[Capsule],
+        T_cam_world: np.ndarray,
+        intrinsics: tuple[float, float, float, float],
+        light: Light,
+        color: np.ndarray,
+        z: np.ndarray,
+        depth: np.ndarray,
+    ) -> list[Rect]:
+        """Draws `caps` into the frame (`color` RGB uint8, `z` float32 m, `depth` Z16) where they are nearer
+        than `z`; `intrinsics` are the full-resolution ones. Returns the frame rectangles it may have drawn in."""
+        if not caps:
+            return []
+        ends = np.array([(*c.a, *c.b, c.radius) for c in caps], dtype=np.float64)
+        rgb = np.array([c.rgb for c in caps], dtype=np.float64)
+        ds = self.downsample
+        centre = (ds - 1) / 2.0  # a block's centre in full-resolution pixels, from its first pixel
+        fx, fy, ppx, ppy = intrinsics
+        # a block is drawn when the outline holds any of its pixels' centres: the outline grown by the distance
+        # from a block's centre to its farthest pixel centre, in blocks
+        grow = np.sqrt(2.0) * centre / ds
+        low = np.array([fx / ds, fy / ds, (ppx - centre) / ds, (ppy - centre) / ds, grow])
+        shading = np.array([*light.direction, light.ambient, light.diffuse])
+        rects = np.empty((len(caps), 4), np.int64)
+        _draw(ends, rgb, np.ascontiguousarray(T_cam_world[:3]), low, shading, self._low_z, self._ids, rects)
+        _paint(rects, self._low_z, self._ids, rgb, self._brighten, self._darken, ds, self._units, color, z, depth)
+        return [(r0 * ds, r1 * ds, c0 * ds, c1 * ds) for r0, r1, c0, c1 in rects.tolist() if r0 < r1]
 
 
-def draw(o: Outline, z: np.ndarray, ids: np.ndarray, label: np.ndarray, mask: np.ndarray) -> None:
-    """Draws outline `o` where it is nearer than the Z-buffer `z` (its rectangle of the image): its Z into `z`,
-    `label` (a constant image of the capsule's id) into `ids`; `mask` is scratch of at least the rectangle."""
-    r0, r1, c0, c1 = o.rect
-    h, w = r1 - r0, c1 - c0
-    ua, va, ub, vb = o.ends
-    ra, rb = o.radii
-    fill = mask[:h, :w]
-    fill.fill(0)
-    pa, pb = (round((ua - c0) * _ONE), round((va - r0) * _ONE)), (round((ub - c0) * _ONE), round((vb - r0) * _ONE))
-    cv2.circle(fill, pa, round(ra * _ONE), 255, -1, cv2.LINE_8, SHIFT)
-    cv2.circle(fill, pb, round(rb * _ONE), 255, -1, cv2.LINE_8, SHIFT)
-    du, dv = ub - ua, vb - va
-    span = math.hypot(du, dv)
-    if span > 1e-6:
-        nu, nv = -dv / span, du / span  # across the projected axis
-        quad = np.array(
-            [
-                (ua + nu * ra, va + nv * ra), (ub + nu * rb, vb + nv * rb),
-                (ub - nu * rb, vb - nv * rb), (ua - nu * ra, va - nv * ra),
-            ]
-        ) - (c0, r0)  # fmt: skip
-        cv2.fillConvexPoly(fill, np.rint(quad * _ONE).astype(np.int32), 255, cv2.LINE_8, SHIFT)
-    # eq. ramp: 1/Z, not Z, is affine in the image (perspective-correct); clamped to the nearest Z before the
-    # near end and to the far end sphere's top beyond the far end (a steep link's image jumps there)
-    za, zb = o.z
-    ia, ib = 1.0 / za, 1.0 / zb
-    k = (ib - ia) / (span * span) if span > 1e-6 else 0.0
-    offset = ia + ((c0 - ua) * du + (r0 - va) * dv) * k
-    ramp = np.add(_ROWS[:h] * np.float32(dv * k), _COLS[:w] * np.float32(du * k) + np.float32(offset))
-    near, far = o.clamp
-    np.maximum(ramp, np.float32(1.0 / far), out=ramp)
-    np.minimum(ramp, np.float32(1.0 / near), out=ramp)
-    np.reciprocal(ramp, out=ramp)
-    zr = z[r0:r1, c0:c1]
-    nearer = cv2.compare(ramp, zr, cv2.CMP_LT)
-    cv2.bitwise_and(nearer, fill, dst=nearer)
-    cv2.copyTo(ramp, nearer, zr)
-    cv2.copyTo(label[:h, :w], nearer, ids[r0:r1, c0:c1])
+@numba.njit(cache=True, nogil=True)
+def _draw(ends, rgb, T, low, shading, low_z, ids, rects):  # pragma: no cover - compiled
+    """Rasterises each capsule (rows of `ends`: a, b, radius in the world frame) into the low-resolution
+    Z-buffer `low_z` and `ids` (capsule index + 1); per capsule, its low-resolution rectangle into `rects`
+    (row0, row1, col0, col1; row0 = row1: not drawn) and its shaded colour into `rgb`."""
+    fx, fy, ppx, ppy, grow = low[0], low[1], low[2], low[3], low[4]
+    lx, ly, lz, ambient, diffuse = shading[0], shading[1], shading[2], shading[3], shading[4]
+    h, w = low_z.shape
+    for k in range(ends.shape[0]):
+        rects[k, 0] = rects[k, 1] = rects[k, 2] = rects[k, 3] = 0
+        a = np.empty(3)
+        b = np.empty(3)
+        for i in range(3):
+            a[i] = T[i, 0] * ends[k, 0] + T[i, 1] * ends[k, 1] + T[i, 2] * ends[k, 2] + T[i, 3]
+            b[i] = T[i, 0] * ends[k, 3] + T[i, 1] * ends[k, 4] + T[i, 2] * ends[k, 5] + T[i, 3]
+        r = ends[k, 6]
+        z_min = min(a[2], b[2]) - r
+        if z_min <= 1e-3:
+            continue  # reaching the camera plane: no overhead view has one
+        ax, ay, az = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+        length = np.sqrt(ax * ax + ay * ay + az * az)
+        if length > 1e-9:
+            ux, uy, uz = ax / length, ay / length, az / length
+        else:
+            ux, uy, uz = 0.0, 0.0, 1.0
+        # per end: image centre, image radius, and where the ray through it meets the cylinder
+        img = np.empty(4)
+        radii = np.empty(2)
+        zs = np.empty(2)
+        for e in range(2):
+            p = a if e == 0 else b
+            x, y, zz = p[0], p[1], p[2]
+            img[2 * e] = fx * x / zz + ppx
+            img[2 * e + 1] = fy * y / zz + ppy
+            radii[e] = max(fx, fy) * r / np.sqrt(zz * zz - r * r)
+            norm = np.sqrt(x * x + y * y + zz * zz)
+            cx, cy, cz = y * uz - zz * uy, zz * ux - x * uz, x * uy - y * ux
+            sin_theta = np.sqrt(cx * cx + cy * cy + cz * cz) / norm  # |D × u|
+            zs[e] = max(zz - r * (zz / norm) / max(sin_theta, 1e-6), 1e-3)
+        ua, va, ub, vb = img[0], img[1], img[2], img[3]
+        ra, rb = radii[0] + grow, radii[1] + grow
+        c0 = max(0, int(np.floor(min(ua - ra, ub - rb))) - 1)
+        c1 = min(w, int(np.ceil(max(ua + ra, ub + rb))) + 2)
+        r0 = max(0, int(np.floor(min(va - ra, vb - rb))) - 1)
+        r1 = min(h, int(np.ceil(max(va + ra, vb + rb))) + 2)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        # the surface normal facing the camera: the view direction's part across the axis, towards the camera
+        mx, my, mz = (a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0, (a[2] + b[2]) / 2.0
+        along = mx * ux + my * uy + mz * uz
+        nx, ny, nz = ux * along - mx, uy * along - my, uz * along - mz
+        norm = max(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-12)
+        n_l = (
+            (T[0, 0] * lx + T[1, 0] * ly + T[2, 0] * lz) * nx
+            + (T[0, 1] * lx + T[1, 1] * ly + T[2, 1] * lz) * ny
+            + (T[0, 2] * lx + T[1, 2] * ly + T[2, 2] * lz) * nz
+        ) / norm
+        shade = ambient + diffuse * max(0.0, n_l)
+        for i in range(3):
+            rgb[k, i] = min(255.0, np.rint(shade * rgb[k, i]))
+        far = max(zs[0], zs[1], max(a[2], b[2]) - r)
+        # 1/Z, not Z, is affine in the image; clamped to the nearest Z before the near end and to the far end
+        # sphere's top beyond the far end (a steep link's image jumps there)
+        du, dv = ub - ua, vb - va
+        span2 = du * du + dv * dv
+        ia, ib = 1.0 / zs[0], 1.0 / zs[1]
+        slope = (ib - ia) / span2 if span2 > 1e-12 else 0.0
+        inv_lo, inv_hi = 1.0 / far, 1.0 / z_min
+        ra2, rb2 = ra * ra, rb * rb
+        drawn = False
+        for row in range(r0, r1):
+            y = row - va
+            for col in range(c0, c1):
+                x = col - ua
+                inside = x * x + y * y <= ra2 or (col - ub) ** 2 + (row - vb) ** 2 <= rb2
+                if not inside and span2 > 1e-12:
+                    s = (x * du + y * dv) / span2
+                    if 0.0 <= s <= 1.0:
+                        across = (x * dv - y * du) ** 2 / span2
+                        half = ra + s * (rb - ra)
+                        inside = across <= half * half
+                if not inside:
+                    continue
+                inv = ia + (x * du + y * dv) * slope
+                depth = np.float32(1.0 / min(max(inv, inv_lo), inv_hi))
+                if depth < low_z[row, col]:
+                    low_z[row, col] = depth
+                    ids[row, col] = k + 1
+                    drawn = True
+        if drawn:
+            rects[k, 0], rects[k, 1], rects[k, 2], rects[k, 3] = r0, r1, c0, c1
 
 
-def palette(caps: Sequence[Capsule], outlines: Sequence[Outline | None]) -> np.ndarray:
-    """RGBX words by id: 0 (nothing) then each capsule's shaded colour."""
-    words = np.zeros((256, 4), np.uint8)
-    for k, (cap, o) in enumerate(zip(caps, outlines, strict=True)):
-        if o is not None:
-            words[k + 1, :3] = [min(255, round(o.shade * c)) for c in cap.rgb]
-    return words.view(np.uint32).reshape(-1)
+@numba.njit(cache=True, nogil=True)
+def _paint(rects, low_z, ids, rgb, brighten, darken, ds, units, color, z, depth):  # pragma: no cover - compiled
+    """Paints every drawn low-resolution pixel as a ds×ds block of the frame where nearer than its `z`, and
+    leaves the low-resolution buffers clear (inf, 0) for the next frame."""
+    for k in range(rects.shape[0]):
+        for row in range(rects[k, 0], rects[k, 1]):
+            for col in range(rects[k, 2], rects[k, 3]):
+                t = low_z[row, col]
+                if not t < np.inf:
+                    continue  # nothing here, or painted already from an overlapping rectangle
+                which = ids[row, col] - 1
+                value = t * units
+                d16 = np.uint16(np.rint(value)) if value < 65535.0 else np.uint16(0)
+                s0 = _noisy(rgb[which, 0], brighten[row, col, 0], darken[row, col, 0])
+                s1 = _noisy(rgb[which, 1], brighten[row, col, 1], darken[row, col, 1])
+                s2 = _noisy(rgb[which, 2], brighten[row, col, 2], darken[row, col, 2])
+                for fr in range(row * ds, row * ds + ds):
+                    for fc in range(col * ds, col * ds + ds):
+                        if t < z[fr, fc]:
+                            z[fr, fc] = t
+                            depth[fr, fc] = d16
+                            color[fr, fc, 0] = s0
+                            color[fr, fc, 1] = s1
+                            color[fr, fc, 2] = s2
+                low_z[row, col] = np.inf
+                ids[row, col] = 0
+
+
+@numba.njit(cache=True, inline="always")
+def _noisy(value, add, take):  # pragma: no cover - compiled
+    """A colour channel plus the noise it adds, then minus what it takes, each saturating as uint8."""
+    c = min(int(value) + int(add), 255) - int(take)
+    return np.uint8(max(c, 0))

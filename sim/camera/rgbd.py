@@ -74,15 +74,10 @@ class RgbdCamera:
             np.full(config.height * config.width, np.inf, np.float32),
             np.zeros((config.height * config.width, 4), np.uint8),
         )
-        # the raster pass at 1/capsule_downsample: its Z-buffer (inf between frames), capsule ids (0 between
-        # frames), an outline mask, constant id images, and its share of the colour noise (one per block)
-        ds = sh.capsule_downsample
-        low = (config.height // ds, config.width // ds)
-        self._low_z = np.full(low, np.inf, np.float32)
-        self._ids = np.zeros(low, np.uint8)
-        self._mask = np.zeros(low, np.uint8)
-        self._labels: list[np.ndarray] = []
-        self._low_noise = tuple(np.ascontiguousarray(n[ds // 2 :: ds, ds // 2 :: ds]) for n in self._noise_u8)
+        # the raster pass of the moving capsules, at 1/capsule_downsample resolution
+        self._raster = raster.RasterPass(
+            (config.height, config.width), sh.capsule_downsample, self._noise_u8, config.depth_scale
+        )
         self._table: tuple[TableTop, _Layer] | None = None
         self._fixed: tuple[tuple[TableTop, tuple[Body, ...]], _Layer] | None = None
         # the last frame, reused: each frame restores what the last one drew over (`_dirty`) from the fixed layer
@@ -200,32 +195,12 @@ class RgbdCamera:
         z[idx] = np.inf  # leave the scratch Z-buffer clear for the next frame
 
     def _raster_capsules(self, caps: Sequence[Capsule], layer: _Layer) -> list[Rect]:
-        """Rasterises moving capsules at 1/capsule_downsample resolution (resolving their overlaps there) and
-        paints them into `layer` (colour, Z and Z16) in blocks against its Z-buffer; the rectangles painted."""
-        c, ds = self.config, self.config.shading.capsule_downsample
-        centre = (ds - 1) / 2.0  # a block's centre in full-resolution pixels, from its first pixel
-        intrinsics = (c.fx / ds, c.fy / ds, (c.ppx - centre) / ds, (c.ppy - centre) / ds)
-        size = self._low_z.shape
-        outlines = [raster.outline(cap, self._T_cam_world, intrinsics, size, self._light) for cap in caps]
-        while len(self._labels) < len(caps):
-            self._labels.append(np.full(size, len(self._labels) + 1, np.uint8))
-        for k, o in enumerate(outlines):
-            if o is not None:
-                raster.draw(o, self._low_z, self._ids, self._labels[k], self._mask)
-        words = raster.palette(caps, outlines)
-        brighten, darken = self._low_noise
-        clusters = _merge([o.rect for o in outlines if o is not None])
-        for r0, r1, c0, c1 in clusters:
-            block = np.s_[r0:r1, c0:c1]
-            ids, z = self._ids[block], self._low_z[block]
-            rgb = cv2.cvtColor(words.take(ids).view(np.uint8).reshape(*ids.shape, 4), cv2.COLOR_RGBA2RGB)
-            rgb = cv2.subtract(cv2.add(rgb, brighten[block]), darken[block])
-            rect = (r0 * ds, r1 * ds, c0 * ds, c1 * ds)
-            depth = _upsample(self._to_z16(z), ds)
-            self._paint(rect, _upsample(z, ds), _upsample(rgb, ds), layer, depth)
-            ids.fill(0)
-            z.fill(np.inf)
-        return [(r0 * ds, r1 * ds, c0 * ds, c1 * ds) for r0, r1, c0, c1 in clusters]
+        """Rasterises moving capsules (sim/camera/raster.py) into `layer`'s colour, Z and Z16; the rectangles
+        painted."""
+        c = self.config
+        intrinsics = (c.fx, c.fy, c.ppx, c.ppy)
+        touched = self._raster.draw(caps, self._T_cam_world, intrinsics, self._light, layer.color, layer.z, layer.depth)
+        return _merge(touched)
 
     def _paint(
         self, rect: Rect, t: np.ndarray, rgb: np.ndarray, layer: _Layer, depth: np.ndarray | None = None
@@ -305,14 +280,6 @@ def _shade_table(rgbs: tuple[RGB, ...]) -> np.ndarray:
     rgb = np.rint(levels * np.array(rgbs, np.float32)[:, np.newaxis]).astype(np.uint8)
     rgbx = np.concatenate([rgb, np.zeros((*rgb.shape[:2], 1), np.uint8)], axis=2)
     return np.ascontiguousarray(rgbx).view(np.uint32).reshape(-1)
-
-
-def _upsample(a: np.ndarray, scale: int) -> np.ndarray:
-    """Each pixel of `a` as a scale×scale block (nearest-neighbour at an integer scale is exact)."""
-    if scale == 1:
-        return a
-    h, w = a.shape[:2]
-    return cv2.resize(a, (w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
 
 
 def _merge(rects: list[Rect]) -> list[Rect]:
