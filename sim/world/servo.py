@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from sim.world.config import GRIPPER_MAX_M, ServoConfig
@@ -25,8 +26,6 @@ class JointServo:
         self._v_max = np.asarray(config.v_max, dtype=float)
         self._a_max = np.asarray(config.a_max, dtype=float)
         self._two_a = 2.0 * self._a_max
-        self._limits_h = math.nan  # the substep length `_limits` holds
-        self._limits: tuple[np.ndarray, ...] = ()
         self._gain = config.gain_per_s
         self._max_h = config.max_substep_s
         self.lower = np.asarray(lower, dtype=float)
@@ -58,30 +57,9 @@ class JointServo:
         if self.at_rest:
             return
         n = max(1, math.ceil(dt / self._max_h - 1e-9))
-        h = dt / n
-        if h != self._limits_h:  # per substep length: dv_max, −dv_max, dv_max/2, (dv_max/2)²; only the last one is
-            # kept, as a live world's steps all differ (a dict of them grew by ~0.18 MB/s in every live run)
-            dv_max = self._a_max * h
-            self._limits_h, self._limits = h, (dv_max, -dv_max, 0.5 * dv_max, 0.25 * dv_max * dv_max)
-        limits = self._limits
-        for _ in range(n):
-            self._substep(h, *limits)
-
-    def _substep(self, h: float, dv_max: np.ndarray, dv_min: np.ndarray, half: np.ndarray, half2: np.ndarray) -> None:
-        e = self.target - self.q
-        distance = np.abs(e)
-        # fastest speed that still stops at the target braking at a_max in steps of h: v²/2a + v·h/2 = |e|
-        stop = np.sqrt(half2 + self._two_a * distance) - half
-        speed = np.minimum(np.minimum(self._v_max, stop), self._gain * distance)
-        dv = np.minimum(np.maximum(np.copysign(speed, e) - self.dq, dv_min), dv_max)
-        self.dq = self.dq + dv
-        self.q = self.q + self.dq * h
-        # settle exactly once within rounding of the target, so a resting arm's pose (and image) stops changing
-        left = np.abs(self.target - self.q)
-        if left.min() < SETTLE_RAD:
-            settled = (left < SETTLE_RAD) & (np.abs(self.dq) < SETTLE_RAD_S)
-            self.q[settled] = self.target[settled]
-            self.dq[settled] = 0.0
+        # new arrays each step (the arms detect motion by `q` being a new array that differs)
+        self.q, self.dq = self.q.copy(), self.dq.copy()
+        _substeps(self.q, self.dq, self.target, self._v_max, self._a_max, self._two_a, self._gain, dt / n, n)
 
     @property
     def tracking_error(self) -> np.ndarray:
@@ -113,3 +91,31 @@ class GripperServo:
         reach = self._speed * dt
         move = min(max(self.target - self.opening, -reach), reach)
         self.opening = min(max(self.opening + move, self.stop), GRIPPER_MAX_M)
+
+
+@numba.njit(cache=True, nogil=True)
+def _substeps(q, dq, target, v_max, a_max, two_a, gain, h, n):  # pragma: no cover - compiled
+    """`n` substeps of length h, in place. Per joint, each asks for the speed min(v_max, v_stop, gain·|e|)
+    towards the target and changes the velocity by at most a_max·h; a joint within rounding of its target
+    and at rest is snapped onto it, so a resting arm's pose (and image) stops changing."""
+    for _ in range(n):
+        for j in range(q.shape[0]):
+            e = target[j] - q[j]
+            distance = abs(e)
+            dv_max = a_max[j] * h
+            half = 0.5 * dv_max
+            # fastest speed that still stops at the target braking at a_max in steps of h: v²/2a + v·h/2 = |e|
+            stop = np.sqrt(half * half + two_a[j] * distance) - half
+            speed = min(min(v_max[j], stop), gain * distance)
+            dv = min(max(math.copysign(speed, e) - dq[j], -dv_max), dv_max)
+            dq[j] = dq[j] + dv
+            q[j] = q[j] + dq[j] * h
+        # settle exactly once within rounding of the target
+        closest = np.inf
+        for j in range(q.shape[0]):
+            closest = min(closest, abs(target[j] - q[j]))
+        if closest < SETTLE_RAD:
+            for j in range(q.shape[0]):
+                if abs(target[j] - q[j]) < SETTLE_RAD and abs(dq[j]) < SETTLE_RAD_S:
+                    q[j] = target[j]
+                    dq[j] = 0.0
