@@ -42,6 +42,7 @@ class RasterPass:
         self.downsample = downsample
         self._low_z = np.full((h // downsample, w // downsample), np.inf, np.float32)
         self._ids = np.zeros((h // downsample, w // downsample), np.int32)
+        self._covered = np.empty((self._ids.size, 2), np.int64)  # the pixels a frame draws (row, column)
         half = downsample // 2
         self._brighten, self._darken = (np.ascontiguousarray(n[half::downsample, half::downsample]) for n in noise_u8)
         self._units = np.float32(1.0 / depth_scale)
@@ -71,19 +72,23 @@ class RasterPass:
         low = np.array([fx / ds, fy / ds, (ppx - centre) / ds, (ppy - centre) / ds, grow])
         shading = np.array([*light.direction, light.ambient, light.diffuse])
         rects = np.empty((len(caps), 4), np.int64)
-        _draw(ends, rgb, np.ascontiguousarray(T_cam_world[:3]), low, shading, self._low_z, self._ids, rects)
-        _paint(rects, self._low_z, self._ids, rgb, self._brighten, self._darken, ds, self._units, color, z, depth)
+        T = np.ascontiguousarray(T_cam_world[:3])
+        n = _draw(ends, rgb, T, low, shading, self._low_z, self._ids, rects, self._covered)
+        covered = self._covered[:n]
+        _paint(covered, self._low_z, self._ids, rgb, self._brighten, self._darken, ds, self._units, color, z, depth)
         return [(r0 * ds, r1 * ds, c0 * ds, c1 * ds) for r0, r1, c0, c1 in rects.tolist() if r0 < r1]
 
 
 @numba.njit(cache=True, nogil=True)
-def _draw(ends, rgb, T, low, shading, low_z, ids, rects):  # pragma: no cover - compiled
+def _draw(ends, rgb, T, low, shading, low_z, ids, rects, covered):  # pragma: no cover - compiled
     """Rasterises each capsule (rows of `ends`: a, b, radius in the world frame) into the low-resolution
     Z-buffer `low_z` and `ids` (capsule index + 1); per capsule, its low-resolution rectangle into `rects`
-    (row0, row1, col0, col1; row0 = row1: not drawn) and its shaded colour into `rgb`."""
+    (row0, row1, col0, col1; row0 = row1: not drawn) and its shaded colour into `rgb`; each pixel it draws
+    first into `covered` (row, column), whose count it returns."""
     fx, fy, ppx, ppy, grow = low[0], low[1], low[2], low[3], low[4]
     lx, ly, lz, ambient, diffuse = shading[0], shading[1], shading[2], shading[3], shading[4]
     h, w = low_z.shape
+    n = 0
     for k in range(ends.shape[0]):
         rects[k, 0] = rects[k, 1] = rects[k, 2] = rects[k, 3] = 0
         a = np.empty(3)
@@ -145,10 +150,37 @@ def _draw(ends, rgb, T, low, shading, low_z, ids, rects):  # pragma: no cover - 
         slope = (ib - ia) / span2 if span2 > 1e-12 else 0.0
         inv_lo, inv_hi = 1.0 / far, 1.0 / z_min
         ra2, rb2 = ra * ra, rb * rb
+        # the band's corners, across the projected axis from each end (a trapezoid)
+        quad = np.empty((4, 2))
+        if span2 > 1e-12:
+            span = np.sqrt(span2)
+            nu, nv = -dv / span, du / span
+            quad[0, 0], quad[0, 1] = ua + nu * ra, va + nv * ra
+            quad[1, 0], quad[1, 1] = ub + nu * rb, vb + nv * rb
+            quad[2, 0], quad[2, 1] = ub - nu * rb, vb - nv * rb
+            quad[3, 0], quad[3, 1] = ua - nu * ra, va - nv * ra
         drawn = False
         for row in range(r0, r1):
             y = row - va
-            for col in range(c0, c1):
+            # the row's columns that the discs or the band may reach (a pixel or two of margin), tested below
+            lo, hi = np.inf, -np.inf
+            for uc, vc, rr in ((ua, va, ra), (ub, vb, rb)):
+                dy = row - vc
+                if abs(dy) <= rr:
+                    reach = np.sqrt(rr * rr - dy * dy)
+                    lo, hi = min(lo, uc - reach), max(hi, uc + reach)
+            if span2 > 1e-12:
+                for e in range(4):
+                    pu, pv, qu, qv = quad[e, 0], quad[e, 1], quad[(e + 1) % 4, 0], quad[(e + 1) % 4, 1]
+                    if min(pv, qv) <= row <= max(pv, qv):
+                        if qv == pv:
+                            lo, hi = min(lo, pu, qu), max(hi, pu, qu)
+                        else:
+                            u = pu + (row - pv) * (qu - pu) / (qv - pv)
+                            lo, hi = min(lo, u), max(hi, u)
+            if not lo <= hi:
+                continue
+            for col in range(max(c0, int(np.floor(lo)) - 1), min(c1, int(np.ceil(hi)) + 2)):
                 x = col - ua
                 inside = x * x + y * y <= ra2 or (col - ub) ** 2 + (row - vb) ** 2 <= rb2
                 if not inside and span2 > 1e-12:
@@ -162,39 +194,40 @@ def _draw(ends, rgb, T, low, shading, low_z, ids, rects):  # pragma: no cover - 
                 inv = ia + (x * du + y * dv) * slope
                 depth = np.float32(1.0 / min(max(inv, inv_lo), inv_hi))
                 if depth < low_z[row, col]:
+                    if low_z[row, col] == np.inf:
+                        covered[n, 0], covered[n, 1] = row, col
+                        n += 1
                     low_z[row, col] = depth
                     ids[row, col] = k + 1
                     drawn = True
         if drawn:
             rects[k, 0], rects[k, 1], rects[k, 2], rects[k, 3] = r0, r1, c0, c1
+    return n
 
 
 @numba.njit(cache=True, nogil=True)
-def _paint(rects, low_z, ids, rgb, brighten, darken, ds, units, color, z, depth):  # pragma: no cover - compiled
-    """Paints every drawn low-resolution pixel as a ds×ds block of the frame where nearer than its `z`, and
-    leaves the low-resolution buffers clear (inf, 0) for the next frame."""
-    for k in range(rects.shape[0]):
-        for row in range(rects[k, 0], rects[k, 1]):
-            for col in range(rects[k, 2], rects[k, 3]):
-                t = low_z[row, col]
-                if not t < np.inf:
-                    continue  # nothing here, or painted already from an overlapping rectangle
-                which = ids[row, col] - 1
-                value = t * units
-                d16 = np.uint16(np.rint(value)) if value < 65535.0 else np.uint16(0)
-                s0 = _noisy(rgb[which, 0], brighten[row, col, 0], darken[row, col, 0])
-                s1 = _noisy(rgb[which, 1], brighten[row, col, 1], darken[row, col, 1])
-                s2 = _noisy(rgb[which, 2], brighten[row, col, 2], darken[row, col, 2])
-                for fr in range(row * ds, row * ds + ds):
-                    for fc in range(col * ds, col * ds + ds):
-                        if t < z[fr, fc]:
-                            z[fr, fc] = t
-                            depth[fr, fc] = d16
-                            color[fr, fc, 0] = s0
-                            color[fr, fc, 1] = s1
-                            color[fr, fc, 2] = s2
-                low_z[row, col] = np.inf
-                ids[row, col] = 0
+def _paint(covered, low_z, ids, rgb, brighten, darken, ds, units, color, z, depth):  # pragma: no cover - compiled
+    """Paints each `covered` low-resolution pixel (row, column) as a ds×ds block of the frame where nearer than
+    its `z`, and leaves the low-resolution buffers clear (inf, 0) for the next frame."""
+    for i in range(covered.shape[0]):
+        row, col = covered[i, 0], covered[i, 1]
+        t = low_z[row, col]
+        which = ids[row, col] - 1
+        value = t * units
+        d16 = np.uint16(np.rint(value)) if value < 65535.0 else np.uint16(0)
+        s0 = _noisy(rgb[which, 0], brighten[row, col, 0], darken[row, col, 0])
+        s1 = _noisy(rgb[which, 1], brighten[row, col, 1], darken[row, col, 1])
+        s2 = _noisy(rgb[which, 2], brighten[row, col, 2], darken[row, col, 2])
+        for fr in range(row * ds, row * ds + ds):
+            for fc in range(col * ds, col * ds + ds):
+                if t < z[fr, fc]:
+                    z[fr, fc] = t
+                    depth[fr, fc] = d16
+                    color[fr, fc, 0] = s0
+                    color[fr, fc, 1] = s1
+                    color[fr, fc, 2] = s2
+        low_z[row, col] = np.inf
+        ids[row, col] = 0
 
 
 @numba.njit(cache=True, inline="always")
