@@ -31,7 +31,8 @@ Rect = tuple[int, int, int, int]  # row0, row1, col0, col1 (half-open pixels)
 
 class RasterPass:
     """The capsule pass of one camera: its low-resolution Z-buffer and capsule ids (inf and 0 between frames),
-    and the colour noise at the centre of each downsample×downsample block (what it adds, what it takes)."""
+    the colour noise at the centre of each downsample×downsample block (what it adds, what it takes), and the
+    blocks the last frame painted."""
 
     def __init__(
         self, size: tuple[int, int], downsample: int, noise_u8: tuple[np.ndarray, np.ndarray], depth_scale: float
@@ -42,7 +43,9 @@ class RasterPass:
         self.downsample = downsample
         self._low_z = np.full((h // downsample, w // downsample), np.inf, np.float32)
         self._ids = np.zeros((h // downsample, w // downsample), np.int32)
-        self._covered = np.empty((self._ids.size, 2), np.int64)  # the pixels a frame draws (row, column)
+        # the blocks a frame draws (row, column), this frame's and the last one's
+        self._covered = np.empty((self._ids.size, 2), np.int64)
+        self._painted = np.empty((0, 2), np.int64)
         half = downsample // 2
         self._brighten, self._darken = (np.ascontiguousarray(n[half::downsample, half::downsample]) for n in noise_u8)
         self._units = np.float32(1.0 / depth_scale)
@@ -53,17 +56,19 @@ class RasterPass:
         T_cam_world: np.ndarray,
         intrinsics: tuple[float, float, float, float],
         light: Light,
-        color: np.ndarray,
-        z: np.ndarray,
-        depth: np.ndarray,
-    ) -> list[Rect]:
-        """Draws `caps` into the frame (`color` RGB uint8, `z` float32 m, `depth` Z16) where they are nearer
-        than `z`; `intrinsics` are the full-resolution ones. Returns the frame rectangles it may have drawn in."""
+        frame: tuple[np.ndarray, np.ndarray, np.ndarray],
+        clean: tuple[np.ndarray, np.ndarray, np.ndarray],
+    ) -> None:
+        """Puts the `clean` image back where the last frame's capsules were painted, then draws `caps` into the
+        frame where they are nearer than its Z. Both are (colour RGB uint8, Z float32 m, Z16); `intrinsics` are
+        the full-resolution ones."""
+        ds = self.downsample
+        _restore(self._painted, ds, *clean, *frame)
         if not caps:
-            return []
+            self._painted = self._painted[:0]
+            return
         ends = np.array([(*c.a, *c.b, c.radius) for c in caps], dtype=np.float64)
         rgb = np.array([c.rgb for c in caps], dtype=np.float64)
-        ds = self.downsample
         centre = (ds - 1) / 2.0  # a block's centre in full-resolution pixels, from its first pixel
         fx, fy, ppx, ppy = intrinsics
         # a block is drawn when the outline holds any of its pixels' centres: the outline grown by the distance
@@ -71,26 +76,22 @@ class RasterPass:
         grow = np.sqrt(2.0) * centre / ds
         low = np.array([fx / ds, fy / ds, (ppx - centre) / ds, (ppy - centre) / ds, grow])
         shading = np.array([*light.direction, light.ambient, light.diffuse])
-        rects = np.empty((len(caps), 4), np.int64)
         T = np.ascontiguousarray(T_cam_world[:3])
-        n = _draw(ends, rgb, T, low, shading, self._low_z, self._ids, rects, self._covered)
-        covered = self._covered[:n]
-        _paint(covered, self._low_z, self._ids, rgb, self._brighten, self._darken, ds, self._units, color, z, depth)
-        return [(r0 * ds, r1 * ds, c0 * ds, c1 * ds) for r0, r1, c0, c1 in rects.tolist() if r0 < r1]
+        n = _draw(ends, rgb, T, low, shading, self._low_z, self._ids, self._covered)
+        _paint(self._covered[:n], self._low_z, self._ids, rgb, self._brighten, self._darken, ds, self._units, *frame)
+        self._painted = self._covered[:n].copy()
 
 
 @numba.njit(cache=True, nogil=True)
-def _draw(ends, rgb, T, low, shading, low_z, ids, rects, covered):  # pragma: no cover - compiled
+def _draw(ends, rgb, T, low, shading, low_z, ids, covered):  # pragma: no cover - compiled
     """Rasterises each capsule (rows of `ends`: a, b, radius in the world frame) into the low-resolution
-    Z-buffer `low_z` and `ids` (capsule index + 1); per capsule, its low-resolution rectangle into `rects`
-    (row0, row1, col0, col1; row0 = row1: not drawn) and its shaded colour into `rgb`; each pixel it draws
+    Z-buffer `low_z` and `ids` (capsule index + 1), and its shaded colour into `rgb`; each pixel it draws
     first into `covered` (row, column), whose count it returns."""
     fx, fy, ppx, ppy, grow = low[0], low[1], low[2], low[3], low[4]
     lx, ly, lz, ambient, diffuse = shading[0], shading[1], shading[2], shading[3], shading[4]
     h, w = low_z.shape
     n = 0
     for k in range(ends.shape[0]):
-        rects[k, 0] = rects[k, 1] = rects[k, 2] = rects[k, 3] = 0
         a = np.empty(3)
         b = np.empty(3)
         for i in range(3):
@@ -159,7 +160,6 @@ def _draw(ends, rgb, T, low, shading, low_z, ids, rects, covered):  # pragma: no
             quad[1, 0], quad[1, 1] = ub + nu * rb, vb + nv * rb
             quad[2, 0], quad[2, 1] = ub - nu * rb, vb - nv * rb
             quad[3, 0], quad[3, 1] = ua - nu * ra, va - nv * ra
-        drawn = False
         for row in range(r0, r1):
             y = row - va
             # the row's columns that the discs or the band may reach (a pixel or two of margin), tested below
@@ -199,9 +199,6 @@ def _draw(ends, rgb, T, low, shading, low_z, ids, rects, covered):  # pragma: no
                         n += 1
                     low_z[row, col] = depth
                     ids[row, col] = k + 1
-                    drawn = True
-        if drawn:
-            rects[k, 0], rects[k, 1], rects[k, 2], rects[k, 3] = r0, r1, c0, c1
     return n
 
 
@@ -228,6 +225,18 @@ def _paint(covered, low_z, ids, rgb, brighten, darken, ds, units, color, z, dept
                     color[fr, fc, 2] = s2
         low_z[row, col] = np.inf
         ids[row, col] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _restore(blocks, ds, clean_color, clean_z, clean_depth, color, z, depth):  # pragma: no cover - compiled
+    """Copies the ds×ds `blocks` (row, column) of the clean image into the frame."""
+    for i in range(blocks.shape[0]):
+        for fr in range(blocks[i, 0] * ds, blocks[i, 0] * ds + ds):
+            for fc in range(blocks[i, 1] * ds, blocks[i, 1] * ds + ds):
+                z[fr, fc] = clean_z[fr, fc]
+                depth[fr, fc] = clean_depth[fr, fc]
+                for c in range(3):
+                    color[fr, fc, c] = clean_color[fr, fc, c]
 
 
 @numba.njit(cache=True, inline="always")

@@ -1,10 +1,11 @@
 """The overhead RGB-D camera: per-pixel ray casting of the world's shapes into colour and Z16 depth.
 
-The table and the fixed bodies are drawn once into a cached layer (colour, float Z, Z16). Each frame starts
-from it and casts only the moving bodies, each within the pixel rectangle its bounding box projects to,
-against a float Z-buffer. Depth is exact up to its 1 mm quantization there, so deprojecting a pixel with its
-depth gives the point its ray hit. Moving capsules (arm links, fingers) are rasterised instead
-(sim/camera/raster.py): outlines as drawn, depth a ramp along the axis within a few mm of the surface.
+The table and the fixed bodies (objects not held) are drawn once into a cached layer (colour, float Z, Z16),
+redrawn when one of them changes. Each frame starts from it and casts only the moving bodies, each within the
+pixel rectangle its bounding box projects to, against a float Z-buffer. Depth is exact up to its 1 mm
+quantization there, so deprojecting a pixel with its depth gives the point its ray hit. Moving capsules (arm
+links, fingers) are rasterised instead (sim/camera/raster.py): outlines as drawn, depth a ramp along the axis
+within a few mm of the surface.
 """
 
 from __future__ import annotations
@@ -80,7 +81,8 @@ class RgbdCamera:
         )
         self._table: tuple[TableTop, _Layer] | None = None
         self._fixed: tuple[tuple[TableTop, tuple[Body, ...]], _Layer] | None = None
-        # the last frame, reused: each frame restores what the last one drew over (`_dirty`) from the fixed layer
+        # the last frame, reused: each frame restores what the last one drew over from the fixed layer (the capsule
+        # pass the blocks it painted, the other moving bodies their rectangles `_dirty`)
         shape = (config.height, config.width)
         self._frame = _Layer(np.empty((*shape, 3), np.uint8), np.empty(shape, np.float32), np.empty(shape, np.uint16))
         self._dirty: list[Rect] = []
@@ -112,16 +114,19 @@ class RgbdCamera:
             state.table, state.fixed, state.moving
         ):  # fmt: skip
             return self._out(copy)
-        fixed = self._fixed_layer(state)
+        base = self._fixed_layer(state)
         for r0, r1, c0, c1 in self._dirty:
-            for mine, clean in ((frame.z, fixed.z), (frame.color, fixed.color), (frame.depth, fixed.depth)):
+            for mine, clean in ((frame.z, base.z), (frame.color, base.color), (frame.depth, base.depth)):
                 mine[r0:r1, c0:c1] = clean[r0:r1, c0:c1]
+        # the capsule pass puts back what its last frame painted over, then paints the capsules
+        c = self.config
         caps = [b for b in state.moving if isinstance(b, Capsule)]
-        touched = self._raster_capsules(caps, frame)
+        layers = ((frame.color, frame.z, frame.depth), (base.color, base.z, base.depth))
+        self._raster.draw(caps, self._T_cam_world, (c.fx, c.fy, c.ppx, c.ppy), self._light, *layers)
         drawn = [rect for b in state.moving if not isinstance(b, Capsule) and (rect := self._draw(b, frame))]
         for r0, r1, c0, c1 in drawn:
             frame.depth[r0:r1, c0:c1] = self._to_z16(frame.z[r0:r1, c0:c1])
-        self._dirty = touched + drawn
+        self._dirty = drawn
         self._last = state
         return self._out(copy)
 
@@ -193,14 +198,6 @@ class RgbdCamera:
             rgb = cv2.subtract(cv2.add(rgb, brighten[block]), darken[block])
             self._paint((r0, r1, c0, c1), z2[block], rgb, layer)
         z[idx] = np.inf  # leave the scratch Z-buffer clear for the next frame
-
-    def _raster_capsules(self, caps: Sequence[Capsule], layer: _Layer) -> list[Rect]:
-        """Rasterises moving capsules (sim/camera/raster.py) into `layer`'s colour, Z and Z16; the rectangles
-        painted."""
-        c = self.config
-        intrinsics = (c.fx, c.fy, c.ppx, c.ppy)
-        touched = self._raster.draw(caps, self._T_cam_world, intrinsics, self._light, layer.color, layer.z, layer.depth)
-        return _merge(touched)
 
     def _paint(
         self, rect: Rect, t: np.ndarray, rgb: np.ndarray, layer: _Layer, depth: np.ndarray | None = None

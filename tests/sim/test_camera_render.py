@@ -332,3 +332,29 @@ def test_arm_links_are_drawn_along_their_axes_within_12_mm_of_their_surface(worl
                 assert rgb.max() - rgb.min() <= 20 and (rgb != background).any(), f"pixel {(u, v)}: {rgb}, no arm"
                 checked += 1
     assert checked > 4 * 12 * 3 * 0.8
+
+
+def test_frame_by_frame_rendering_gives_the_frames_a_fresh_camera_renders(world):
+    """The camera redraws only what changed since its last frame (the arms; the fixed layer while a block
+    slides): every frame must be the one a camera rendering that state from scratch gives."""
+    world = World(load_world_config(), world.kinematics)
+    trial, _ = scene(world, 1, 2)
+    camera = RgbdCamera(CAMERA, world.base_poses())
+    block = trial.objects["red_block"]
+    pair = block.handler
+    q = world.kinematics.ik_top_down(world.to_base(pair, np.add(trial.object_point("red_block", "top"), (0, 0, 0.05))),
+                                     np.zeros(6))  # fmt: skip
+    world.slaves[pair].command(q)
+    moved = 0
+    for frame in range(24):
+        for _ in range(5):
+            world.step(0.01)
+        if 8 <= frame < 14:  # the block slides while the arm moves, then lies still again
+            block.base = np.add(block.base, (0.01, 0.0, 0.0))
+            moved += 1
+        state = world.state(*trial.bodies())
+        color, depth = camera.render(state)
+        fresh_color, fresh_depth = RgbdCamera(CAMERA, world.base_poses()).render(state)
+        np.testing.assert_array_equal(depth, fresh_depth, err_msg=f"frame {frame}")
+        np.testing.assert_array_equal(color, fresh_color, err_msg=f"frame {frame}")
+    assert moved == 6
