@@ -13,7 +13,7 @@ Vec3 = tuple[float, float, float]
 
 
 class ShadingConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    """Lambert shading, fixed-pattern colour noise and the low-resolution raster pass for arm links."""
+    """Lambert shading, fixed-pattern colour noise and the block-resolution pass for arm links."""
 
     light: Vec3
     ambient: float

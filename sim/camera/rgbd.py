@@ -4,8 +4,8 @@ The table and the fixed bodies (objects not held) are drawn once into a cached l
 redrawn when one of them changes. Each frame starts from it and casts only the moving bodies, each within the
 pixel rectangle its bounding box projects to, against a float Z-buffer. Depth is exact up to its 1 mm
 quantization there, so deprojecting a pixel with its depth gives the point its ray hit. Moving capsules (arm
-links, fingers) are rasterised instead (sim/camera/raster.py): outlines as drawn, depth a ramp along the axis
-within a few mm of the surface.
+links, fingers) are cast a ray per 2×2 block instead (sim/camera/blockcast.py), exact at each block's
+centre.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from common.messages import CameraIntrinsics
-from sim.camera import raster
+from sim.camera.blockcast import BlockCast
 from sim.camera.capsules import cast_capsules, footprints
 from sim.camera.config import CameraConfig
 from sim.camera.raycast import Light, Rays, cast
@@ -75,8 +75,8 @@ class RgbdCamera:
             np.full(config.height * config.width, np.inf, np.float32),
             np.zeros((config.height * config.width, 4), np.uint8),
         )
-        # the raster pass of the moving capsules, at 1/capsule_downsample resolution
-        self._raster = raster.RasterPass(
+        # the moving capsules, cast a ray per capsule_downsample × capsule_downsample block
+        self._blocks = BlockCast(
             (config.height, config.width), sh.capsule_downsample, self._noise_u8, config.depth_scale
         )
         self._table: tuple[TableTop, _Layer] | None = None
@@ -118,11 +118,11 @@ class RgbdCamera:
         for r0, r1, c0, c1 in self._dirty:
             for mine, clean in ((frame.z, base.z), (frame.color, base.color), (frame.depth, base.depth)):
                 mine[r0:r1, c0:c1] = clean[r0:r1, c0:c1]
-        # the capsule pass puts back what its last frame painted over, then paints the capsules
+        # the capsule pass puts back the blocks its last frame painted, then casts and paints the capsules
         c = self.config
         caps = [b for b in state.moving if isinstance(b, Capsule)]
         layers = ((frame.color, frame.z, frame.depth), (base.color, base.z, base.depth))
-        self._raster.draw(caps, self._T_cam_world, (c.fx, c.fy, c.ppx, c.ppy), self._light, *layers)
+        self._blocks.draw(caps, self._T_cam_world, (c.fx, c.fy, c.ppx, c.ppy), self._light, *layers)
         drawn = [rect for b in state.moving if not isinstance(b, Capsule) and (rect := self._draw(b, frame))]
         for r0, r1, c0, c1 in drawn:
             frame.depth[r0:r1, c0:c1] = self._to_z16(frame.z[r0:r1, c0:c1])

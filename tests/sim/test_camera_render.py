@@ -1,5 +1,6 @@
 """The overhead RGB-D camera: depth against the scene's geometry, coverage, determinism, caching, occlusion."""
 
+import cv2
 import msgspec
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from sim.camera import RgbdCamera, load_camera_config
 from sim.camera.capsules import Footprints, cast_capsules, footprints
 from sim.camera.raycast import cast
 from sim.tasks import TaskTrial, load_tasks_config
-from sim.world import Box, Capsule, Cup, Cylinder, Rack, World, load_world_config
+from sim.world import Box, Capsule, Cup, Cylinder, Rack, World, WorldState, load_world_config
 
 TASKS = load_tasks_config()
 CAMERA = load_camera_config()
@@ -297,12 +298,12 @@ def test_an_uncopied_render_is_the_same_frame_read_only(world):
 
 
 def test_arm_links_are_drawn_along_their_axes_within_12_mm_of_their_surface(world, camera):
-    """The arms are rasterised in 2×2 blocks: every link's projected axis lands on arm pixels, whose depth is
-    within 12 mm of the exact ray cast there (where links overlap, at most a link radius in front of it)."""
+    """The arms are cast in 2×2 blocks: every link's projected axis lands on arm pixels, whose depth is within
+    12 mm of the exact ray cast there (the nearest link's, where links overlap)."""
     world = World(load_world_config(), world.kinematics)
     trial, _ = scene(world, 1, 2)
     grid, width = camera._grids[1]
-    checked = 0
+    checked, errors = 0, []
     targets = ((0.2, 0.0, 0.1), (0.3, -0.1, 0.05), (0.22, 0.08, 0.06), (0.26, 0.04, 0.04))  # base frame
     for k in range(4):
         for pair, target in (("left", targets[k]), ("right", targets[-1 - k])):
@@ -323,15 +324,14 @@ def test_arm_links_are_drawn_along_their_axes_within_12_mm_of_their_surface(worl
                 hits = [float(cast_capsules([c], ray, grid, camera._centre, camera._light)[0][0]) for c in caps]
                 exact = np.nanmin(hits)  # nan: that capsule missed
                 seen = depth[v, u] * camera.depth_scale
-                if sum(np.isfinite(hits)) == 1:
-                    assert seen == pytest.approx(exact, abs=0.012), f"pixel {(u, v)}"
-                else:  # links overlap (joints, wrist over housing): a flat ramp may be up to a radius in front
-                    assert exact - max(c.radius for c in caps) <= seen <= exact + 0.01, f"pixel {(u, v)}"
+                assert seen == pytest.approx(exact, abs=0.012), f"pixel {(u, v)}"
+                errors.append(abs(seen - exact))
                 rgb = color[v, u].astype(int)
                 background = camera._fixed[1].color[v, u].astype(int)  # the frame without the moving bodies
                 assert rgb.max() - rgb.min() <= 20 and (rgb != background).any(), f"pixel {(u, v)}: {rgb}, no arm"
                 checked += 1
     assert checked > 4 * 12 * 3 * 0.8
+    assert np.median(errors) < 0.002
 
 
 def test_frame_by_frame_rendering_gives_the_frames_a_fresh_camera_renders(world):
@@ -358,3 +358,35 @@ def test_frame_by_frame_rendering_gives_the_frames_a_fresh_camera_renders(world)
         np.testing.assert_array_equal(depth, fresh_depth, err_msg=f"frame {frame}")
         np.testing.assert_array_equal(color, fresh_color, err_msg=f"frame {frame}")
     assert moved == 6
+
+
+RASTER_CAPSULES = {
+    "slanted": Capsule((0.10, 0.20, 0.30), (0.30, 0.05, 0.15), 0.03, (62, 63, 67)),
+    "upright": Capsule((0.45, -0.30, 0.05), (0.45, -0.30, 0.25), 0.025, (62, 63, 67)),  # seen end-on
+    "level": Capsule((0.02, 0.35, 0.40), (0.40, 0.34, 0.40), 0.032, (62, 63, 67)),  # near the image's edge
+    "sphere": Capsule((0.20, -0.10, 0.10), (0.20, -0.10, 0.10), 0.007, (112, 114, 118)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(RASTER_CAPSULES))
+def test_a_moving_capsule_covers_every_pixel_that_sees_it_at_the_depth_its_ray_meets_it(world, name):
+    """Moving capsules are ray-cast in 2×2 blocks, a ray through each block's centre against the capsule grown
+    by how far that ray and the block's other pixels' rays get apart: every pixel whose own ray meets the
+    capsule is drawn, every pixel drawn is within a block of one that sees it, and depth is the exact cast's
+    at the block's centre (within the surface's slope across a block elsewhere)."""
+    cap = RASTER_CAPSULES[name]
+    camera = RgbdCamera(CAMERA, world.base_poses())
+    empty = camera.render(WorldState(0.0, world.table, (), ()))[1]
+    depth = camera.render(WorldState(0.1, world.table, (), (cap,)))[1]
+    drawn = depth != empty
+    c = camera.config
+    grid, width = camera._grids[1]
+    t, _ = cast_capsules([cap], rect_pixels((0, c.height, 0, c.width), width), grid, camera._centre, camera._light)
+    seen = (t < np.inf).reshape(c.height, c.width)
+    assert seen.sum() > 20
+    assert not (seen & ~drawn).any(), f"{(seen & ~drawn).sum()} pixels that see the capsule left out"
+    near = cv2.dilate(seen.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)  # within 2 px
+    assert not (drawn & ~near).any(), f"{(drawn & ~near).sum()} pixels drawn more than 2 px from the capsule"
+    assert drawn.sum() < 1.3 * seen.sum() + 60
+    error_mm = np.abs(depth[seen] * camera.depth_scale - t.reshape(seen.shape)[seen]) * 1000
+    assert np.median(error_mm) <= 2.0 and np.percentile(error_mm, 99) <= 10.0, f"{np.percentile(error_mm, 99)}"
