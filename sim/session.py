@@ -31,7 +31,7 @@ from sim.operator.fatigue import Fatigue
 from sim.operator.hands import HandsPlanner, Reach
 from sim.operator.holding import hold_point
 from sim.operator.physiology import PhysioDrive, PhysioDriver
-from sim.operator.traits import sample_traits, with_traits
+from sim.operator.traits import OperatorTraits, sample_traits, with_traits
 from sim.signals.imu import ForearmTrack, ImuSynth
 from sim.signals.ppg import PpgSynth
 from sim.signals.radar import RadarSynth
@@ -88,15 +88,12 @@ class SimSession:
 
     def __init__(self, plan: SessionPlan, t0_ns: int, operator: OperatorConfig | None = None):
         self.plan = plan
-        idx = int("".join(ch for ch in plan.participant if ch.isdigit()) or 0)
-        # one stream per part, so that (say) the face camera's rate never changes what the hands do
-        streams = np.random.SeedSequence([plan.seed, GROUPS.index(plan.group), idx]).spawn(9)
-        rng = [np.random.default_rng(s) for s in streams]
+        rng = _streams(plan)
         self.rng = rng[0]  # traits, trials, affect, annotations
         self.world = World(load_world_config())
         self.tasks_cfg = load_tasks_config()
         self.op_cfg = operator or load_operator_config()
-        self.traits = with_traits(sample_traits(self.rng, plan.participant, self.op_cfg.population), plan.traits)
+        self.traits = _draw_traits(self.rng, plan, self.op_cfg)
         self.fatigue = Fatigue(self.traits.fatigability, self.op_cfg.fatigue)
         self.hands = HandsPlanner(self.traits, rng[1], self.op_cfg.hands, self.op_cfg.errors, self.world.kinematics)
         self.physio = PhysioDriver(self.traits, self.op_cfg.physiology, rng[2])
@@ -472,3 +469,20 @@ class SimSession:
             t_ns, self.camera.config.camera_id, color, depth, self.camera.depth_scale, self.camera.intrinsics,
             color_format="rgb8" if raw else "jpeg", depth_raw=raw,
         )  # fmt: skip
+
+
+def _streams(plan: SessionPlan) -> list[np.random.Generator]:
+    """The session's random streams: one per part, so that (say) the face camera's rate never changes what the
+    hands do."""
+    idx = int("".join(ch for ch in plan.participant if ch.isdigit()) or 0)
+    streams = np.random.SeedSequence([plan.seed, GROUPS.index(plan.group), idx]).spawn(9)
+    return [np.random.default_rng(s) for s in streams]
+
+
+def _draw_traits(rng: np.random.Generator, plan: SessionPlan, operator: OperatorConfig) -> OperatorTraits:
+    return with_traits(sample_traits(rng, plan.participant, operator.population), plan.traits)
+
+
+def planned_traits(plan: SessionPlan, operator: OperatorConfig | None = None) -> OperatorTraits:
+    """The traits the session of `plan` draws, without starting it (a batch study schedules by skill)."""
+    return _draw_traits(_streams(plan)[0], plan, operator or load_operator_config())

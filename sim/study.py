@@ -42,6 +42,7 @@ from services.estimator.training.study import WINDOW_ARRAYS
 from services.session.baseline import SETTLE_S, BaselineRecording
 from sim.operator.survey import answer_survey, task_experience
 from sim.operator.traits import OperatorTraits, check_trait_overrides
+from sim.session import SessionPlan, planned_traits
 from sim.stack import Stack
 
 # Batch rates: what the study needs, not what the live demo shows (perception only matters for assists,
@@ -427,6 +428,11 @@ def _run_job(job: tuple) -> Path | BatchRunError:
         return exc
 
 
+def _skill(participant: str, group: str, seed: int, traits: dict[str, float] | None) -> float:
+    plan = SessionPlan(site="study", participant=participant, group=group, seed=seed, traits=dict(traits or {}))
+    return planned_traits(plan).skill
+
+
 def participants(n: int) -> list[tuple[str, str]]:
     """n participants split evenly over the groups (A, B, C, A, B, C, …)."""
     return [(f"P{i + 1:02d}", GROUPS[i % len(GROUPS)]) for i in range(n)]
@@ -483,6 +489,9 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     baseline_s = getattr(args, "baseline_s", 0.0)
     jobs = [(p, g, args.seed, tasks, args.trials, args.out, baseline_s, fixed.get(p)) for p, g in todo]
+    # the least skilled take the longest (r ≈ −0.86 over the 30-participant study): started first, they do
+    # not leave one core running alone at the end
+    jobs.sort(key=lambda job: _skill(*job[:3], job[7]))
     done, failed = 0, []
     if jobs:
         ctx = multiprocessing.get_context("spawn")  # never fork a process that may hold sessions and threads

@@ -13,7 +13,7 @@ from services.estimator.face import FaceEncoder
 from services.sensor_hub.polar.protocol import PMD_DATA_UUID, StreamKind
 from services.sensor_hub.polar.streams import PmdStreamDecoder
 from services.sensor_hub.radar.ld6002 import Ld6002Parser
-from sim.session import SessionPlan, SimSession
+from sim.session import SessionPlan, SimSession, planned_traits
 
 T0 = 1_700_000_000_000_000_000
 
@@ -95,6 +95,14 @@ def test_the_same_seed_gives_identical_bytes_and_another_seed_does_not():
 
     assert digest(3) == digest(3)
     assert digest(3) != digest(4)
+
+
+def test_the_planned_traits_are_the_ones_the_session_draws():
+    for participant, group, fixed in (("P01", "A", {}), ("P02", "B", {}), ("P17", "C", {"skill": 0.35})):
+        plan = SessionPlan(site="t", participant=participant, group=group, seed=3, traits=fixed)
+        assert planned_traits(plan) == SimSession(plan, T0).traits
+    a, b = (planned_traits(SessionPlan(site="t", participant=p, group="A", seed=3)) for p in ("P01", "P04"))
+    assert a.skill != b.skill
 
 
 def test_a_ble_disconnect_fault_silences_that_side_only():
