@@ -12,6 +12,7 @@ import heapq
 import itertools
 import logging
 from collections.abc import Callable
+from functools import partial
 
 from common.bus.base import Bus, Closeable, LivelinessHandler, Mode, Publisher, QueryHandler
 from common.bus.channel import Subscription, decode_log
@@ -43,12 +44,14 @@ class Scheduler:
     def run_until(self, t_ns: int) -> int:
         """Runs every callback due at or before t_ns, then sets the clock to t_ns; returns how many ran."""
         n = 0
-        while self._heap and self._heap[0][0] <= t_ns:
-            t, _, fn = heapq.heappop(self._heap)
-            self.clock.advance_to(t)
+        heap, pop, clock = self._heap, heapq.heappop, self.clock
+        while heap and heap[0][0] <= t_ns:
+            t, _, fn = pop(heap)
+            if t != clock.now_ns():
+                clock.advance_to(t)
             fn()
             n += 1
-        self.clock.advance_to(max(t_ns, self.clock.now_ns()))
+        clock.advance_to(max(t_ns, clock.now_ns()))
         return n
 
     def run_pending(self) -> int:
@@ -85,9 +88,10 @@ class InProcNetwork:
             subs = self._match_cache[key] = [s for s in self.subscriptions if intersects(s.key_expr, key)]
         if not subs:
             return
+        # one callback for every subscriber of the sample, in subscription order: as consecutive callbacks at
+        # the same time they would run in that order too, before anything their handlers publish
         t = self.clock.now_ns() + self.latency_ns
-        for sub in subs:
-            self.scheduler.call_at(t, lambda sub=sub: sub.deliver(key, encoding, payload, t))
+        self.scheduler.call_at(t, partial(_fan_out, subs, key, encoding, payload, t))
 
     def add_subscription(self, sub: Subscription) -> None:
         self.subscriptions.append(sub)
@@ -105,6 +109,11 @@ class InProcNetwork:
 
     def next_id(self) -> int:
         return next(self._ids)
+
+
+def _fan_out(subs: list[Subscription], key: str, encoding: str, payload: bytes, t_ns: int) -> None:
+    for sub in subs:
+        sub.deliver(key, encoding, payload, t_ns)
 
 
 class _InProcPublisher(Publisher):

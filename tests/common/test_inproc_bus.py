@@ -50,6 +50,25 @@ def test_handlers_that_publish_do_not_reenter_and_chains_resolve_in_one_run():
     assert order == [("b", 10), ("a", 11)]
 
 
+def test_every_subscriber_gets_a_sample_before_anything_their_handlers_publish():
+    net = InProcNetwork(SITE)
+    a, b, c = net.session(), net.session(), net.session()
+    order = []
+    echo = keys.root(SITE) + "/operator/echo"
+
+    def first(_k, m):
+        order.append(("first", m.t_ns))
+        b.publish(echo, OperatorStop(t_ns=m.t_ns + 1, source="first"))
+
+    b.subscribe(keys.operator_stop(SITE), OperatorStop, first)
+    c.subscribe(keys.operator_stop(SITE), OperatorStop, lambda k, m: order.append(("second", m.t_ns)))
+    c.subscribe(echo, OperatorStop, lambda k, m: order.append(("echo", m.t_ns)))
+    a.publish(keys.operator_stop(SITE), OperatorStop(t_ns=10, source="a"))
+    a.publish(keys.operator_stop(SITE), OperatorStop(t_ns=20, source="a"))
+    net.run_for(0.0)
+    assert order == [("first", 10), ("second", 10), ("first", 20), ("second", 20), ("echo", 11), ("echo", 21)]
+
+
 def test_latest_channel_keeps_only_the_newest_and_counts_drops():
     net = InProcNetwork(SITE)
     a, b = net.session(), net.session()
