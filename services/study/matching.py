@@ -78,7 +78,9 @@ def match_nearest(
     has_next = (i < n_p) & (s_trial[nxt] == a_trial)
     d_prev = np.where(has_prev, a_t - s_t[np.maximum(prev, 0)], np.inf)
     d_next = np.where(has_next, s_t[nxt] - a_t, np.inf)
-    take_prev = d_prev <= d_next
+    # a tie goes to the earlier prediction: the two distances come from separate float subtractions, so a
+    # midway annotation (0.2 s between 0.1 and 0.3 s) may find the earlier one an ulp farther
+    take_prev = d_prev <= d_next + TIME_EPSILON_S
     nearest = np.where(take_prev, prev, nxt)
     distance = np.where(take_prev, d_prev, d_next)
     within = distance <= tolerance_s + TIME_EPSILON_S

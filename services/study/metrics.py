@@ -1,9 +1,12 @@
-"""Classification metrics from the confusion matrix, as REFERENCE.md §Evaluation definitions states them.
+"""Classification metrics from the confusion matrix, by the project's evaluation definitions (the protocol and model
+reference the project was built against).
 
 C has rows = true label, columns = predicted label, in a fixed label order. Accuracy = trace/ΣC;
 F1_k = 2TP/(2TP + FP + FN), 0 when undefined; weighted F1 = Σ support_k·F1_k / Σ support_k; macro F1 = mean F1_k
-over the whole label set; balanced accuracy = mean recall over the classes present (support > 0). Weighted recall
-equals accuracy by construction and is reported as a self-check.
+over the whole label set, so a state nobody reported and no method predicted counts as 0 (scikit-learn's
+f1_score(average="macro") with labels=the label set and zero_division=0, not its default over the labels seen);
+balanced accuracy = mean recall over the classes present (support > 0). Weighted recall equals accuracy by
+construction and is reported as a self-check. With no matched sample every score is undefined (NaN).
 """
 
 from __future__ import annotations
@@ -86,7 +89,7 @@ def scores(c: np.ndarray) -> Scores:
         f1=f1,
         accuracy=float(tp.sum() / total) if total else nan,
         weighted_f1=float((support * f1).sum() / total) if total else nan,
-        macro_f1=float(f1.mean()) if len(f1) else nan,
+        macro_f1=float(f1.mean()) if total else nan,
         balanced_accuracy=float(recall[present].mean()) if present.any() else nan,
         weighted_recall=float((support[present] * recall[present]).sum() / total) if total else nan,
     )

@@ -23,6 +23,7 @@ from services.study.tables import Trials
 
 BIN_WIDTH = 5
 BINS: tuple[int, ...] = tuple(range(0, 100, BIN_WIDTH))
+EDGE_TOLERANCE = 1e-9  # of a bin's width; float error in 100·T/V is ~1e-14 of it
 PRODUCTIVE = AFFECT_CATEGORIES.index("productive")
 _CATEGORY_OF_STATE = np.array([AFFECT_CATEGORIES.index(CATEGORY_OF[s]) for s in AFFECT_STATES])
 
@@ -33,8 +34,11 @@ def progress_percent(t_s: np.ndarray, duration_s: np.ndarray) -> np.ndarray:
 
 
 def progress_bin(percent: np.ndarray) -> np.ndarray:
-    """b = 5·⌊P/5⌋ ∈ {0, 5, …, 95}; P = 100 belongs to the last bin, 95."""
-    return np.minimum(BIN_WIDTH * np.floor(np.asarray(percent) / BIN_WIDTH), BINS[-1]).astype(np.int64)
+    """b = 5·⌊P/5⌋ ∈ {0, 5, …, 95}; P = 100 belongs to the last bin, 95. A P on an edge in decimal (1.15 s of
+    23 s is 5 %) often comes out of the float division an ulp below it (4.999999999999999): within
+    EDGE_TOLERANCE of a bin's width below an edge counts as on it."""
+    bins = np.floor(np.asarray(percent) / BIN_WIDTH + EDGE_TOLERANCE)
+    return np.minimum(BIN_WIDTH * bins, BINS[-1]).astype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,11 @@ class StateProportions:
     totals: dict[str, GroupTotal]
     relative_productive: dict[tuple[str, str], float]  # (G, H) → (S̄_G,productive / S̄_H,productive − 1)·100
     performance: tuple[TaskPerformance, ...]
+
+    @property
+    def unannotated_groups(self) -> list[str]:
+        """Groups with trials but no annotation in any of them: no totals or curves, and said so."""
+        return [g for g in _groups_present(self.trials.group) if g not in self.totals]
 
 
 def proportion_cells(dataset: StudyDataset) -> ProportionCells:
@@ -210,6 +219,7 @@ def proportions_json(sp: StateProportions) -> dict[str, Any]:
             "n_annotations": int(sp.cells.n.sum()),
             "groups": groups,
             "relative_productive": {f"{g}_vs_{h}": v for (g, h), v in sp.relative_productive.items()},
+            "groups_without_annotations": sp.unannotated_groups,
             "performance": performance,
         }
     )
@@ -253,7 +263,14 @@ def summary(sp: StateProportions) -> str:
     for g, tot in sp.totals.items():
         s = tot.share
         lines.append(f"{g:<6}{s[p]:>14.1f}{s[n]:>11.1f}{s[a]:>11.1f}{tot.n_cells:>8}")
+    if sp.unannotated_groups:
+        lines.append(f"no annotations in the trials of group(s) {', '.join(sp.unannotated_groups)}")
     if sp.relative_productive:
-        parts = [f"{g} vs {h} {v:+.1f} %" for (g, h), v in sp.relative_productive.items()]
+        parts = [f"{g} vs {h} {percent_change(v)}" for (g, h), v in sp.relative_productive.items()]
         lines.append("productive, relative: " + ", ".join(parts))
     return "\n".join(lines)
+
+
+def percent_change(value: float) -> str:
+    """A relative change for reading: +39.7 %, or n/a where the reference share is 0."""
+    return f"{value:+.1f} %" if np.isfinite(value) else "n/a (reference 0 %)"

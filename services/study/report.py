@@ -17,7 +17,7 @@ import numpy as np
 
 from common.labels import AFFECT_CATEGORIES
 from services.study.estimation import Estimation
-from services.study.proportions import StateProportions
+from services.study.proportions import StateProportions, percent_change
 from services.study.surveys import ALL_TASKS, COMPOSITE, Descriptives, SurveyResults
 
 
@@ -66,8 +66,10 @@ def proportion_blocks(sp: StateProportions, figure: Path | None) -> list[Block]:
             rows,
         ),
     ]
+    if sp.unannotated_groups:
+        blocks.append(Text(f"Group(s) {', '.join(sp.unannotated_groups)}: trials but no annotations."))
     if sp.relative_productive:
-        parts = [f"{g} vs {h}: {v:+.1f} %" for (g, h), v in sp.relative_productive.items()]
+        parts = [f"{g} vs {h}: {percent_change(v)}" for (g, h), v in sp.relative_productive.items()]
         blocks.append(Text("Relative change of the productive share, (S̄_G / S̄_H − 1)·100: " + "; ".join(parts) + "."))
     perf = tuple(
         (p.group, str(p.task), str(p.n_trials), _num(p.mean_completion, 2), _num(p.mean_duration_s, 2))

@@ -174,8 +174,9 @@ class Table:
 
 
 def _refuse_times(t_s: np.ndarray, where: Where) -> None:
+    """t_s is seconds from the trial's start: any finite value. One before the start (a flag raised as the trial
+    began, clocks a little apart) is progress 0 by P = max(0, ·), and one after the end is 100."""
     refuse_first(~np.isfinite(t_s), where, lambda i: f"t_s {t_s[i]} is not a finite number")
-    refuse_first(t_s < 0, where, lambda i: f"t_s {t_s[i]} is negative (seconds from trial start)")
 
 
 def _refuse_distribution(p: np.ndarray, names: tuple[str, ...], where: Where) -> None:

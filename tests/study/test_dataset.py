@@ -84,8 +84,8 @@ def test_names_that_need_quoting_survive_a_round_trip(tmp_path):
             "line 2: state 'Focused'",
         ),
         (
-            {"annotations_csv": "participant,group,task,trial,t_s,state\nP1,A,1,1,-2,focused\n"},
-            "line 2: t_s -2.0 is neg",
+            {"annotations_csv": "participant,group,task,trial,t_s,state\nP1,A,1,1,-2,focused\nP1,A,1,1,nan,happy\n"},
+            "line 3: t_s nan is not a finite number",
         ),
         ({"annotations_csv": "participant,group,task,trial,t_s,state\nP1,A,1,1,nan,focused\n"}, "t_s nan is not a fin"),
         ({"annotations_csv": "participant,group,task,trial,t_s,state\nP1,A,1,1,abc,focused\n"}, "line 2: t_s 'abc' is"),

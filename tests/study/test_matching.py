@@ -24,6 +24,12 @@ def test_a_tie_goes_to_the_earlier_prediction():
     assert m.prediction.tolist() == [1]  # index of t = 10.0 in the given (unsorted) order
 
 
+def test_a_tie_between_decimal_times_goes_to_the_earlier_prediction_despite_rounding():
+    # 0.2 − 0.1 = 0.1 and 0.3 − 0.2 = 0.09999999999999998 in floats: still a tie
+    m = _match([0, 0, 0], [0.2, 0.4, 12.7], [0, 0, 0, 0, 0], [0.1, 0.3, 0.5, 12.2, 13.2])
+    assert m.prediction.tolist() == [0, 1, 3]
+
+
 def test_beyond_the_tolerance_there_is_no_match_but_the_annotation_is_counted():
     m = _match([0, 0], [5.0, 9.0], [0, 0], [0.0, 10.0])
     assert m.prediction.tolist() == [-1, 1]

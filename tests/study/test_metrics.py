@@ -74,6 +74,7 @@ def test_a_label_never_seen_nor_predicted_has_f1_zero_and_counts_in_macro_but_no
 def test_an_empty_matrix_has_undefined_scores():
     s = scores(np.zeros((3, 3), dtype=int))
     assert np.isnan(s.accuracy) and np.isnan(s.weighted_f1) and np.isnan(s.balanced_accuracy)
+    assert np.isnan(s.macro_f1)  # no sample: undefined, not 0
 
 
 def test_label_codes_refuse_an_unknown_label():

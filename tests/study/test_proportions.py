@@ -14,6 +14,7 @@ from services.study.proportions import (
     proportions_json,
     relative_change,
     state_proportions,
+    summary,
 )
 from tests.study.builders import study
 
@@ -37,6 +38,17 @@ def test_bin_edges_follow_the_paper_formula():
 def test_progress_is_normalized_by_each_trials_duration():
     # 7.5 s of a 150 s trial is P = 5 exactly: bin 5, not 0
     assert progress_bin(progress_percent(np.array([7.5, 7.4]), np.array([150.0, 150.0]))).tolist() == [5, 0]
+
+
+def test_a_decimal_time_on_a_bin_edge_is_in_that_bin_despite_float_rounding():
+    # 100·1.15/23 = 4.999999999999999 in floats, 100·9.45/21 = 44.99999999999999: exactly 5 % and 45 %
+    t, v = np.array([1.15, 9.45, 18.9, 1.149]), np.array([23.0, 21.0, 21.0, 23.0])
+    assert progress_bin(progress_percent(t, v)).tolist() == [5, 45, 90, 0]
+    # every t on a 5 % edge of an integer duration, to the hundredth of a second, lands on its edge
+    durations = np.arange(20, 601, dtype=float)
+    edges = [(k * d / 20, d, 5 * k) for d in durations for k in range(20) if round(k * d / 20, 2) == k * d / 20]
+    t, v, b = (np.array(c) for c in zip(*edges, strict=True))
+    assert (progress_bin(progress_percent(np.round(t, 2), v)) == np.minimum(b, 95)).all()
 
 
 def test_cell_shares_are_category_counts_over_the_bins_annotations():
@@ -96,6 +108,21 @@ def test_a_trial_with_one_annotation_is_one_full_cell():
     sp = state_proportions(study([(*A1, 80.0)], [(*A1, 40.0, "fatigued")]))
     assert _cells(sp) == {(0, 50): (0.0, 0.0, 100.0)}
     np.testing.assert_allclose(sp.totals["A"].share, [0.0, 0.0, 100.0])
+
+
+def test_an_annotation_before_the_trial_start_counts_in_the_first_bin():
+    sp = state_proportions(study([(*A1, 80.0)], [(*A1, -0.4, "neutral"), (*A1, 2.0, "focused")]))
+    assert _cells(sp) == {(0, 0): (50.0, 50.0, 0.0)}
+
+
+def test_a_group_whose_trials_have_no_annotations_is_named_and_a_zero_reference_is_not_a_number():
+    trials = [(*A1, 80.0), ("P2", "B", 1, 1, 80.0), ("P3", "C", 1, 1, 80.0)]
+    sp = state_proportions(study(trials, [(*A1, 10.0, "focused"), ("P2", "B", 1, 1, 10.0, "sad")]))
+    assert sp.unannotated_groups == ["C"]
+    assert proportions_json(sp)["groups_without_annotations"] == ["C"] and "C" not in proportions_json(sp)["groups"]
+    text = summary(sp)
+    assert "no annotations in the trials of group(s) C" in text
+    assert "A vs B n/a (reference 0 %)" in text and "B vs A -100.0 %" in text and "nan" not in text
 
 
 def test_relative_productive_change_reproduces_the_papers_figure():
