@@ -79,6 +79,21 @@ class BusFrameSource(RgbdSource):
 _RS_MODELS = {"none": "none", "brown_conrady": "brown_conrady", "inverse_brown_conrady": "inverse_brown_conrady"}
 
 
+def distortion_model(name: str, coeffs: tuple[float, ...]) -> str:
+    """The deprojection model for librealsense's distortion `name` (`rs.distortion.X` or X). A model this
+    package does not undo (modified Brown–Conrady, Kannala–Brandt, F-theta) is refused unless its
+    coefficients are all zero: deprojecting through it as a pinhole would misplace every target, silently."""
+    model = str(name).rsplit(".", 1)[-1]
+    if model in _RS_MODELS:
+        return _RS_MODELS[model]
+    if any(coeffs):
+        raise ValueError(
+            f"the camera reports distortion model {model!r} with coefficients {list(coeffs)}: perception undoes "
+            f"only {', '.join(_RS_MODELS)}; use a stream whose intrinsics use one of them"
+        )
+    return "none"
+
+
 class RealSenseSource(RgbdSource):
     """An Intel RealSense (D455/D455f): depth aligned to colour, colour intrinsics, depth scale, timestamps.
 
@@ -107,10 +122,10 @@ class RealSenseSource(RgbdSource):
         depth_scale = profile.get_device().first_depth_sensor().get_depth_scale()
         align = rs.align(rs.stream.color)  # usual practice: depth aligned to colour, colour intrinsics
         ci = profile.get_stream(rs.stream.color).as_video_stream_profile().get_intrinsics()
-        model = str(ci.model).rsplit(".", 1)[-1]
+        coeffs = tuple(float(v) for v in ci.coeffs)
         intr = Intrinsics(
             width=ci.width, height=ci.height, fx=ci.fx, fy=ci.fy, ppx=ci.ppx, ppy=ci.ppy,
-            model=_RS_MODELS.get(model, "none"), coeffs=tuple(float(v) for v in ci.coeffs),
+            model=distortion_model(str(ci.model), coeffs), coeffs=coeffs,
         )  # fmt: skip
 
         def run() -> None:

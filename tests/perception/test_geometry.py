@@ -220,3 +220,14 @@ def test_check_transform_refuses_reflection_and_bad_bottom_row():
     T[3, 0] = 0.1
     with pytest.raises(ValueError, match="bottom row"):
         check_transform(T)
+
+
+def test_a_realsense_distortion_model_is_undone_or_refused_never_ignored():
+    from services.perception.sources import distortion_model
+
+    assert distortion_model("distortion.inverse_brown_conrady", DISTORTION) == "inverse_brown_conrady"
+    assert distortion_model("brown_conrady", DISTORTION) == "brown_conrady"
+    assert distortion_model("distortion.none", (0.0,) * 5) == "none"
+    assert distortion_model("distortion.kannala_brandt4", (0.0,) * 5) == "none"  # nothing to undo
+    with pytest.raises(ValueError, match="'modified_brown_conrady' with coefficients"):
+        distortion_model("distortion.modified_brown_conrady", DISTORTION)

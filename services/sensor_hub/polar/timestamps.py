@@ -22,10 +22,6 @@ def sample_timestamps(frame_ns: int, count: int, previous_ns: int, sample_rate_h
     if previous_ns < 0:
         raise PmdDecodeError(f"previous PMD frame timestamp must be >= 0 ns, got {previous_ns}")
     delta = _sample_interval(frame_ns, count, previous_ns, sample_rate_hz)
-    if float(frame_ns) < delta * count:
-        raise PmdDecodeError(
-            f"PMD timestamps would be negative: frame time {frame_ns} ns < {count} samples × {delta:.1f} ns"
-        )
     if previous_ns == 0:
         first = float(frame_ns) - delta * (count - 1)
         if first <= 0:

@@ -54,6 +54,7 @@ class ParserCounters:
     data_checksum_failures: int = 0
     length_errors: int = 0
     other_types: int = 0
+    nonfinite_values: int = 0  # a NaN or infinite float in a frame whose checksums pass: no reading
 
     @property
     def checksum_failures(self) -> int:
@@ -138,7 +139,12 @@ class Ld6002Parser:
         reading = _decode(frame_type, data)
         if reading is None:
             self.counters.other_types += 1
-        else:
+            return total
+        if not _finite(reading.value):
+            # the XOR checksums miss an even number of flips of one bit: a NaN or inf is no measurement
+            self.counters.nonfinite_values += 1
+            reading = _NO_READING.get(reading.kind)
+        if reading is not None:
             readings.append(reading)
         return total
 
@@ -154,6 +160,21 @@ def _length_allowed(frame_type: int, length: int) -> bool:
     if frame_type == TYPE_PRESENCE:
         return length in PRESENCE_LENGTHS
     return length <= MAX_OTHER_DATA_LEN
+
+
+# what a non-finite value reports instead: a rate of 0 and an invalid distance are the device's "no reading";
+# phases have no such value and are dropped
+_NO_READING = {
+    "breath_rate": RadarReading("breath_rate", 0.0),
+    "heart_rate": RadarReading("heart_rate", 0.0),
+    "distance": RadarReading("distance", None),
+}
+
+
+def _finite(value: float | tuple[float, float, float] | None) -> bool:
+    if value is None:
+        return True
+    return all(math.isfinite(v) for v in value) if isinstance(value, tuple) else math.isfinite(value)
 
 
 def _decode(frame_type: int, data: bytes) -> RadarReading | None:

@@ -46,8 +46,15 @@ def test_frame_not_after_previous_is_refused() -> None:
 
 
 def test_timestamps_that_would_precede_the_epoch_are_refused() -> None:
-    with pytest.raises(pmd.PmdDecodeError, match="negative"):
+    with pytest.raises(pmd.PmdDecodeError, match="not positive"):
         pmd.sample_timestamps(1_000, 10, 0, 52)
+    with pytest.raises(pmd.PmdDecodeError, match="not positive"):  # first = T − Δ(n − 1) = 0 exactly
+        pmd.sample_timestamps(20_000_000, 3, 0, 100)
+
+
+def test_a_first_frame_whose_first_sample_is_just_after_the_epoch_is_kept() -> None:
+    # T − Δ(n − 1) = 20 ms − 19.23 ms > 0, though T < Δn: the rule gives a positive first sample
+    assert pmd.sample_timestamps(20_000_000, 2, 0, 52).tolist() == [769_231, 20_000_000]
 
 
 def test_decode_data_frame_refuses_multi_sample_first_frame_without_rate() -> None:

@@ -61,6 +61,27 @@ def test_zero_rate_means_no_reading() -> None:
     assert reading.value == 0.0 and not reading.has_reading
 
 
+def test_a_nan_or_infinite_value_with_good_checksums_is_no_reading_and_counted() -> None:
+    nan, inf = float("nan"), float("inf")
+    frames = (
+        encode_frame(TYPE_BREATH_RATE, struct.pack("<f", nan))
+        + encode_frame(TYPE_HEART_RATE, struct.pack("<f", inf))
+        + encode_frame(TYPE_DISTANCE, struct.pack("<If", 1, nan))
+        + encode_frame(TYPE_PHASES, struct.pack("<3f", 0.5, nan, 0.1))
+        + HEART
+    )
+    parser = Ld6002Parser()
+    readings = parser.feed(frames)
+    assert readings == [
+        RadarReading("breath_rate", 0.0),
+        RadarReading("heart_rate", 0.0),
+        RadarReading("distance", None),
+        RadarReading("heart_rate", 72.0),
+    ]  # the phases frame has no "no reading" value: dropped
+    assert [r.has_reading for r in readings] == [False, False, False, True]
+    assert parser.counters.nonfinite_values == 4 and parser.counters.frames == 5
+
+
 @pytest.mark.parametrize("chunk", [1, 2, 3, 5, 7, 13])
 def test_frames_split_across_reads_decode_once(chunk: int) -> None:
     stream = BREATH + PHASES + HEART + DISTANCE
