@@ -50,6 +50,24 @@ def test_affect_policy_fires_exactly_when_the_trigger_does():
     assert triggered(rig) == expected
 
 
+def test_an_estimate_whose_adverse_mass_rounds_past_1_is_the_strongest_evidence_not_a_gap():
+    rig = CoordinatorRig()
+    rig.start_trial()
+    t0 = rig.now()
+    rig.estimates([1.0000000596046448] * 11)  # float32 parts of a nearly all-adverse distribution, summed
+    assert triggered(rig) == [t0 + 1_000_000_000]
+
+
+def test_a_gap_of_exactly_g_and_a_hold_of_exactly_h_compare_exactly_at_decimal_periods():
+    # estimates exactly 100 ms apart in ns, g = 0.1 s: every gap is g, none above it; H = 1.1 s fires at 1.1 s
+    rig = CoordinatorRig(config("affect.max_gap_s=0.1", "affect.hold_s=1.1", "affect.cooldown_s=2.3"))
+    rig.start_trial()
+    t0 = rig.now()
+    rig.estimates([0.9] * 60)
+    fired = [round((t - t0) / 1e6) for t in triggered(rig)]
+    assert fired == [1100, 3400, 5700]  # then every C = 2.3 s after it, exactly
+
+
 def test_unavailable_estimates_are_no_evidence_even_when_adverse():
     rig = CoordinatorRig()
     rig.start_trial()

@@ -25,6 +25,21 @@ def test_p_adverse_sums_fatigued_frustrated_stressed_sad():
     assert p_adverse([probs[s] for s in AFFECT_STATES]) == pytest.approx(0.1 + 0.25 + 0.15 + 0.1)
 
 
+def test_p_adverse_of_float32_parts_summing_past_1_by_rounding_is_1():
+    parts = [0.0, 0.0, 0.0, 0.30000001192092896, 0.30000001192092896, 0.30000001192092896, 0.10000000149011612]
+    assert sum(parts[3:]) > 1.0  # the float32 values of 0.3, 0.3, 0.3, 0.1
+    assert p_adverse(parts) == 1.0
+
+
+def test_decimal_seconds_compare_as_the_nanoseconds_they_are():
+    # 2.3 − 1.3 = 0.9999999999999998 in floats: still a hold of H = 1 s
+    trigger = AdverseTrigger(theta=0.5, hold_s=1.0, max_gap_s=0.1, cooldown_s=10.0)
+    times = [round(1.3 + 0.1 * i, 1) for i in range(11)]
+    assert feed(trigger, [(t, 0.9) for t in times]) == [2.3]
+    trigger = AdverseTrigger(theta=0.5, hold_s=1.0, max_gap_s=0.5, cooldown_s=10.0)
+    assert [trigger.update_ns(t, 0.9) for t in (100, 500_000_100, 1_000_000_100)] == [False, False, True]
+
+
 def test_p_adverse_ignores_productive_and_neutral_states():
     assert p_adverse([0.4, 0.3, 0.3, 0.0, 0.0, 0.0, 0.0]) == 0.0
 
