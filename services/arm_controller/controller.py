@@ -127,12 +127,15 @@ class ArmControllerCore:
                 control.abort(now_ns, f"coordinator_lost: liveliness of {name!r} lost during the episode")
 
     def on_assist_event(self, ev: AssistEvent, now_ns: int) -> None:
-        """The coordinator may end an episode itself (e.g. it ran too long)."""
-        if ev.source == SOURCE or ev.state != "aborted":
+        """The coordinator may end an episode itself: aborted (it ran too long) or completed (its sub-goal was
+        achieved or moved on). Either way the episode is over, and the operator has been told so: a trajectory
+        still running for it brakes and the pair returns to manual."""
+        if ev.source == SOURCE or ev.state not in ("aborted", "completed"):
             return
         control = self.pairs.get(ev.pair)
         if control is not None and control.execution is not None and control.execution.episode_id == ev.episode_id:
-            control.abort(now_ns, f"coordinator_abort: {ev.reason}" if ev.reason else "coordinator_abort")
+            cause = "coordinator_abort" if ev.state == "aborted" else "coordinator_completed"
+            control.abort(now_ns, f"{cause}: {ev.reason}" if ev.reason else cause)
 
     def on_display(self, msg: DisplayMessage, now_ns: int) -> None:
         if msg.cue != "vibrate" or self.safety.active:

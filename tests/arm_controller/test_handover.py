@@ -249,6 +249,23 @@ def test_the_coordinator_can_abort_its_episode():
     assert aborted.reason == "coordinator_abort: ran too long"
 
 
+def test_an_episode_the_coordinator_completes_ends_the_trajectory_and_the_pair_returns_to_manual():
+    rig = ArmRig()
+    rig.start_manual()
+    rig.request("left", "e1")
+    rig.run(0.3)
+    done = AssistEvent(
+        t_ns=rig.now_ns, episode_id="e1", pair="left", state="completed", reason="sub-goal 'pick' achieved",
+        source="coordinator",
+    )  # fmt: skip
+    rig.probe.publish(keys.assist_episode("sim", "left"), done)
+    ended = rig.run_until_event("e1", "aborted", timeout_s=0.1)
+    assert ended.reason == "coordinator_completed: sub-goal 'pick' achieved"
+    rig.run_until_mode("left", "manual", timeout_s=3.0)
+    rig.request("left", "e2")  # the pair is free again, as the coordinator told the operator
+    assert rig.run_until_event("e2", "accepted", timeout_s=0.1).state == "accepted"
+
+
 def test_a_slave_that_stops_tracking_aborts_the_episode_as_an_execution_error():
     rig = ArmRig()
     rig.start_manual()
