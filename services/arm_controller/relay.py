@@ -6,6 +6,7 @@ Pure logic on joint vectors and event time; the per-step clamp and joint-limit c
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +34,11 @@ class PairCalibration:
     def to_master(self, q_slave: np.ndarray) -> np.ndarray:
         return (q_slave - self.offsets) * self.signs  # signs are ±1, their own inverse
 
-    def gripper(self, handle_m: float) -> float:
+    def gripper(self, handle_m: float) -> float | None:
+        """The slave gripper opening for a master handle reading; None (no gripper command: the slave's gripper
+        holds) when the reading is not a number, as a PiPER reports before its first gripper frame."""
+        if not math.isfinite(handle_m):
+            return None
         return min(self.gripper_max_m, max(0.0, self.gripper_scale * handle_m + self.gripper_offset_m))
 
 
@@ -58,7 +63,7 @@ class ManualRelay:
         self._ramp_from: tuple[np.ndarray, float | None] | None = None
         self._ramp_t0_ns = 0
 
-    def target(self, q_master: np.ndarray, handle_m: float) -> tuple[np.ndarray, float]:
+    def target(self, q_master: np.ndarray, handle_m: float) -> tuple[np.ndarray, float | None]:
         """The slave target (joints, gripper opening) for one master frame."""
         return self.calibration.to_slave(q_master), self.calibration.gripper(handle_m)
 
@@ -82,16 +87,20 @@ class ManualRelay:
     def cancel_ramp(self) -> None:
         self._ramp_from = None
 
-    def ramp_target(self, q_master: np.ndarray, handle_m: float, now_ns: int) -> tuple[np.ndarray, float, bool]:
-        """(slave joints, gripper, done): hold + α·(mapped master − hold), α rising linearly 0 → 1 over ramp_s."""
+    def ramp_target(self, q_master: np.ndarray, handle_m: float, now_ns: int) -> tuple[np.ndarray, float | None, bool]:
+        """(slave joints, gripper, done): hold + α·(mapped master − hold), α rising linearly 0 → 1 over ramp_s;
+        the gripper holds while the handle has no reading."""
         if self._ramp_from is None:
             raise RuntimeError("ramp_target() without start_ramp()")
         q_hold, g_hold = self._ramp_from
         q_goal, g_goal = self.target(q_master, handle_m)
         alpha = min(1.0, (now_ns - self._ramp_t0_ns) / (self.ramp_s * NS_PER_S))
-        g_from = g_goal if g_hold is None else g_hold
         q = q_hold + alpha * (q_goal - q_hold)
-        g = g_from + alpha * (g_goal - g_from)
+        if g_goal is None:
+            g = g_hold
+        else:
+            g_from = g_goal if g_hold is None else g_hold
+            g = g_from + alpha * (g_goal - g_from)
         done = alpha >= 1.0
         if done:
             self._ramp_from = None

@@ -24,6 +24,15 @@ def test_gripper_mapping_scales_and_clamps_to_the_slave_range():
     assert cal.gripper(0.07) == 0.08
 
 
+def test_a_handle_without_a_reading_commands_no_gripper_so_the_slave_gripper_holds():
+    cal = PairCalibration.identity()
+    assert cal.gripper(float("nan")) is None and cal.gripper(float("inf")) is None
+    relay = ManualRelay(cal, align_threshold_rad=0.15, ramp_s=0.5)
+    assert relay.target(np.zeros(6), float("nan"))[1] is None
+    relay.start_ramp(np.zeros(6), 0.05, 0)
+    assert relay.ramp_target(np.zeros(6), float("nan"), 250_000_000)[1] == 0.05  # held, not closed
+
+
 def test_the_ramp_blends_from_the_hold_pose_and_ends_exactly_on_the_master():
     relay = ManualRelay(PairCalibration.identity(), align_threshold_rad=0.15, ramp_s=0.5)
     hold, master = np.zeros(6), np.full(6, 0.1)
