@@ -102,8 +102,10 @@ class EstimatorCore:
         self._saw(msg.t_ns)
 
     def on_imu(self, msg: ImuBatch) -> None:
-        samples = np.asarray(msg.samples, np.float64)[:, :3]  # MAG type 1 carries a calibration status 4th
-        self.motion[msg.side].push(msg.sensor, np.asarray(msg.sample_t_ns, np.int64), samples)
+        samples = np.asarray(msg.samples, np.float64)
+        if samples.size:
+            samples = samples[:, :3]  # MAG type 1 carries a calibration status 4th
+        self.motion[msg.side].push(msg.sensor, np.asarray(msg.sample_t_ns, np.int64), samples, msg.rate_hz)
         self._saw(msg.t_ns)
 
     def on_radar(self, msg: RadarVitals) -> None:

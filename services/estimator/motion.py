@@ -85,6 +85,7 @@ class MotionCounts:
     late_dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DEFAULT_RATES_HZ, 0))
     nonfinite_dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DEFAULT_RATES_HZ, 0))
     batches_refused: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DEFAULT_RATES_HZ, 0))
+    rate_changes: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DEFAULT_RATES_HZ, 0))
 
 
 class MotionExtractor:
@@ -98,17 +99,28 @@ class MotionExtractor:
         self.rates_hz = rates
         self.counts = MotionCounts()
         self._w_ns = int(window_s * NS_PER_S)
-        self._rings = {k: TimedRing(int(np.ceil(window_s * r * RING_HEADROOM)) + 16, 3) for k, r in rates.items()}
+        self._rings = {k: self._ring(r) for k, r in rates.items()}
 
-    def push(self, kind: str, t_ns: np.ndarray, samples: np.ndarray) -> int:
+    def _ring(self, rate_hz: float) -> TimedRing:
+        return TimedRing(int(np.ceil(self.window_s * rate_hz * RING_HEADROOM)) + 16, 3)
+
+    def push(self, kind: str, t_ns: np.ndarray, samples: np.ndarray, rate_hz: float | None = None) -> int:
         """Add (n, 3) samples of "acc" (mG), "gyro" (deg/s) or "mag" (Gauss); returns how many were kept.
         Non-finite rows and rows not newer than the last are dropped and counted; a batch whose timestamps are
-        not increasing is refused and counted."""
+        not increasing is refused and counted. `rate_hz`, the rate the sensor was started at (26–416 Hz on a
+        Verity), re-sizes that stream's window when it is not the one assumed: a 104 Hz stream would overflow a
+        52 Hz ring, and 26 Hz would read as half covered."""
         ring = self._rings.get(kind)
         if ring is None:
             raise ValueError(f"unknown IMU stream {kind!r}; expected 'acc', 'gyro' or 'mag'")
+        if rate_hz is not None and math.isfinite(rate_hz) and rate_hz > 0 and rate_hz != self.rates_hz[kind]:
+            self.rates_hz[kind] = float(rate_hz)
+            ring = self._rings[kind] = self._ring(rate_hz)
+            self.counts.rate_changes[kind] += 1
         t = np.asarray(t_ns, dtype=np.int64).reshape(-1)
         v = np.asarray(samples, dtype=np.float64)
+        if len(t) == 0 and v.size == 0:
+            return 0
         if v.ndim != 2 or v.shape[1] != 3 or len(v) != len(t):
             raise ValueError(f"{kind} batch: {len(t)} timestamps and samples of shape {v.shape}; need (n, 3)")
         finite = np.isfinite(v).all(axis=1)

@@ -62,7 +62,10 @@ def _run_live(args: argparse.Namespace, opts: SessionOptions) -> int:
 
     bus = open_zenoh(BusConfig(site=args.site, mode="client", connect=args.connect or [DEFAULT_ROUTER_ENDPOINT]))
     try:
-        backend = LiveBackend(bus, args.site, args.participant, args.group, args.out / "recordings", print, input)
+        backend = LiveBackend(
+            bus, args.site, args.participant, args.group, args.out / "recordings", print, input,
+            normalize=opts.normalize,
+        )  # fmt: skip
         return SessionRunner(opts, backend).run()
     finally:
         bus.close()

@@ -30,9 +30,12 @@ CHECK_S = 5.0
 class LiveBackend:
     kind = "live"
 
-    def __init__(self, bus: Bus, site: str, participant: str, group: str, recordings: Path, say, ask) -> None:
+    def __init__(
+        self, bus: Bus, site: str, participant: str, group: str, recordings: Path, say, ask, *, normalize: bool = True
+    ) -> None:
         self.bus, self.site, self.participant, self.group = bus, site, participant, group
         self.recordings, self.say, self.ask = recordings, say, ask
+        self.normalize = normalize  # False (--no-normalize): the estimator never gets the baseline
         self.run: ParticipantRun | None = None
 
     def checks_and_baseline(self, baseline_s: float) -> tuple[list[CheckResult], OperatorBaseline]:
@@ -49,7 +52,8 @@ class LiveBackend:
             self.say(f"\r  baseline: {left:4.0f} s left")
             time.sleep(min(1.0, left))
         baseline = recording.result(wall_ns())
-        send_baseline(self.bus, self.site, baseline)
+        if self.normalize:  # else the session's models see raw features, as its adaptation trains on them
+            send_baseline(self.bus, self.site, baseline)
         return results, baseline
 
     def _event(self, kind: str, task: int, trial: int, success: bool | None = None, progress: float = 0.0) -> int:

@@ -52,6 +52,25 @@ def test_injected_8hz_tremor_raises_absolute_and_relative_band_power():
     assert s["tremor_rel"] > 0.8 > 0.5 > c["tremor_rel"]
 
 
+@pytest.mark.parametrize("fs", [26.0, 104.0, 208.0])
+def test_a_sensor_started_at_another_verity_rate_fills_the_whole_window(fs):
+    t = grid(3.0, fs)
+    tremor = resting_acc(t)
+    tremor[:, 1] += 20.0 * np.sin(2 * np.pi * 8.0 * t / NS)
+    ex = MotionExtractor()
+    ex.push("acc", t, tremor, rate_hz=fs)
+    f = ex.features(int(t[-1])).as_dict()
+    assert f["acc_coverage"] == pytest.approx(1.0, abs=1.5 / (2 * fs))
+    assert f["tremor_power_mg2"] == pytest.approx(200.0, rel=0.25)  # the spectrum of a full, gap-free window
+    assert ex.counts.rate_changes["acc"] == 1 and ex.counts.samples["acc"] == len(t)
+
+
+def test_an_empty_batch_is_nothing_to_add():
+    ex = MotionExtractor()
+    assert ex.push("gyro", np.array([], np.int64), np.zeros((0, 3))) == 0
+    assert ex.push("gyro", np.array([], np.int64), np.array([])) == 0
+
+
 def test_tremor_factor_of_the_simulated_forearm_raises_tremor_power():
     rest = simulated(3.0, still(), tremor=0.0).features(3 * NS).as_dict()
     normal = simulated(3.0, still(), tremor=1.0).features(3 * NS).as_dict()

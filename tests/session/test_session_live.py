@@ -58,3 +58,23 @@ def test_trials_publish_start_error_and_end_and_collect_the_estimates(site, tmp_
     assert backend.annotations(2, {}) == []  # no recorder files: said, and nothing invented
     runner_bus.close()
     lab_bus.close()
+
+
+def test_without_normalisation_the_estimator_is_never_sent_the_baseline(monkeypatch, tmp_path):
+    from common.bus import InProcNetwork
+    from common.messages import OperatorBaseline
+    from services.session import live_backend
+
+    monkeypatch.setattr(live_backend, "CHECK_S", 0.0)
+    monkeypatch.setattr(live_backend, "SETTLE_S", 0.0)
+    for normalize, sent in ((False, 0), (True, 1)):
+        net = InProcNetwork("lab")
+        got: list[OperatorBaseline] = []
+        net.session().subscribe(
+            keys.operator_baseline("lab", "P09"), OperatorBaseline, lambda k, m, got=got: got.append(m)
+        )
+        backend = LiveBackend(net.session(), "lab", "P09", "C", tmp_path, lambda s: None, lambda q: "",
+                              normalize=normalize)  # fmt: skip
+        _, baseline = backend.checks_and_baseline(0.0)
+        net.run_for(0.0)
+        assert baseline.operator == "P09" and len(got) == sent
