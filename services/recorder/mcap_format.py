@@ -2,15 +2,19 @@
 field), and, for images, an extra `foxglove.CompressedImage` view channel so the video plays.
 
 Lossless path back to the wire: a channel's metadata holds the wire encoding (`application/msgpack;X/vN`);
-JSON → the msgspec Struct → MessagePack reproduces the wire payload byte for byte.
+JSON → the msgspec Struct → MessagePack reproduces the wire payload byte for byte. JSON has no NaN: a
+non-finite float (an arm's velocity before its first feedback frame) is written as null, which Foxglove shows
+as a missing point, and read back as NaN wherever the Struct has a plain float (±inf also comes back NaN).
 """
 
 from __future__ import annotations
 
 import functools
 import json
+import math
 
 import msgspec
+import msgspec.inspect
 
 from common.codec import encode, parse_encoding
 from common.messages import FaceFrame, Message, RgbdFrame, message_type
@@ -64,8 +68,35 @@ def _json_decoder(cls: type[Message]) -> msgspec.json.Decoder:
 def wire_payload(json_data: bytes, wire_encoding: str) -> tuple[Message, bytes]:
     """A recorded JSON message back to its Struct and its MessagePack wire payload."""
     name, _ = parse_encoding(wire_encoding)
-    msg = _json_decoder(message_type(name)).decode(json_data)
+    cls = message_type(name)
+    try:
+        msg = _json_decoder(cls).decode(json_data)
+    except msgspec.ValidationError:  # a null where the Struct has a float: a non-finite value, recorded
+        msg = msgspec.convert(_null_floats_as_nan(msgspec.json.decode(json_data), msgspec.inspect.type_info(cls)), cls)
     return msg, encode(msg)
+
+
+def _null_floats_as_nan(value: object, t: msgspec.inspect.Type) -> object:
+    """`value` (decoded JSON) with NaN for each null where type `t` has a float that cannot be None."""
+    mi = msgspec.inspect
+    if value is None:
+        return math.nan if isinstance(t, mi.FloatType) else None
+    if isinstance(t, mi.StructType) and isinstance(value, dict):
+        fields = {f.encode_name: f.type for f in t.fields}
+        return {k: _null_floats_as_nan(v, fields[k]) if k in fields else v for k, v in value.items()}
+    if isinstance(t, mi.ListType | mi.VarTupleType | mi.SetType | mi.FrozenSetType) and isinstance(value, list):
+        return [_null_floats_as_nan(v, t.item_type) for v in value]
+    if isinstance(t, mi.TupleType) and isinstance(value, list):
+        return [_null_floats_as_nan(v, it) for v, it in zip(value, t.item_types, strict=False)]
+    if isinstance(t, mi.DictType) and isinstance(value, dict):
+        return {k: _null_floats_as_nan(v, t.value_type) for k, v in value.items()}
+    if isinstance(t, mi.UnionType):  # an optional list or struct: the member of the value's JSON kind
+        for member in t.types:
+            if isinstance(member, mi.StructType) and isinstance(value, dict):
+                return _null_floats_as_nan(value, member)
+            if isinstance(member, mi.ListType | mi.VarTupleType | mi.TupleType) and isinstance(value, list):
+                return _null_floats_as_nan(value, member)
+    return value
 
 
 def image_view(msg: Message) -> bytes | None:

@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
+import logging
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import msgspec
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 
+from common.bus.channel import RateLimitedLog
 from common.messages import Message
 from services.recorder.mcap_format import ROLE, WIRE_ENCODING, wire_payload
+
+skipped_log = RateLimitedLog(logging.getLogger("asa.recorder"))
+# what the mcap readers raise on a file cut short: no footer, or a tail cut inside a record (a short read
+# unpacks too few bytes, a seek before the start is EINVAL)
+_TRUNCATED = (McapError, ValueError, EOFError, struct.error, OSError)
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file
 
@@ -63,12 +72,12 @@ def _iter_raw(path: Path) -> Iterator[tuple]:
             reader.get_summary()
             yield from reader.iter_messages(log_time_order=True)
             return
-        except (McapError, ValueError, EOFError):
+        except _TRUNCATED:
             pass  # no footer: the recorder was killed; read what was written
     with open(path, "rb") as f:
         try:
             yield from NonSeekingReader(f).iter_messages(log_time_order=False)
-        except (McapError, ValueError, EOFError):
+        except _TRUNCATED:
             return  # the truncated tail of the last chunk
 
 
@@ -79,7 +88,12 @@ def read_recording(paths: Path | list[Path]) -> Iterator[RecordedMessage]:
             if channel.metadata.get(ROLE) != "wire":
                 continue
             encoding = channel.metadata[WIRE_ENCODING]
-            msg, payload = wire_payload(message.data, encoding)
+            try:
+                msg, payload = wire_payload(message.data, encoding)
+            except (msgspec.ValidationError, msgspec.DecodeError, KeyError, ValueError) as exc:
+                # one message the reader cannot map back (a schema since changed): skipped, said, the rest read
+                skipped_log.warning(channel.topic, f"{path}: skipped a message on {channel.topic}: {exc}")
+                continue
             yield RecordedMessage(channel.topic, encoding, payload, msg, message.log_time, message.publish_time)
 
 
@@ -88,12 +102,12 @@ def read_metadata(path: Path) -> dict[str, dict[str, str]]:
     with open(path, "rb") as f:
         try:
             return {m.name: dict(m.metadata) for m in SeekingReader(f).iter_metadata()}
-        except (McapError, ValueError, EOFError):
+        except _TRUNCATED:
             f.seek(0)
             out: dict[str, dict[str, str]] = {}
             try:
                 for m in NonSeekingReader(f).iter_metadata():
                     out[m.name] = dict(m.metadata)
-            except (McapError, ValueError, EOFError):
+            except _TRUNCATED:
                 pass
             return out

@@ -13,9 +13,11 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from common.messages import AffectEstimate, Message, SelfAnnotation, TaskEvent
-from services.study.dataset import StudyDataset, write_dataset
-from services.study.tables import AnnotationRow, ParticipantRow, PredictionRow, TrialRow
+from services.study.dataset import TABLE_NAMES, StudyDataset, load_table, write_dataset
+from services.study.tables import TABLES, AnnotationRow, DatasetError, ParticipantRow, PredictionRow, TrialRow
 
 
 @dataclass
@@ -83,9 +85,30 @@ def collect(messages: Iterable[Message], method: str = "recorded") -> StudyRows:
     return rows
 
 
+def merged_with(root: Path, ds: StudyDataset) -> StudyDataset:
+    """`ds` merged into the study already at `root`: a participant's rows of a table are replaced only when
+    the recordings hold rows of that table for them, so another participant's export, the answers of
+    `asa annotate` and a session's surveys (none of which the recordings carry) stay."""
+    tables = {}
+    for name in TABLE_NAMES:
+        new, path = getattr(ds, name), root / TABLES[name].FILE
+        if not path.exists():
+            tables[name] = new
+            continue
+        old, _ = load_table(path, TABLES[name])  # a broken file is refused (file and line), never dropped
+        covered = set(new.participant.tolist())
+        kept = old.take(~np.isin(old.participant, list(covered))) if covered else old
+        tables[name] = TABLES[name].concat([kept, new])
+    return StudyDataset(**tables)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recordings", nargs="+", type=Path, help="recording file(s) (.mcap)")
-    parser.add_argument("--out", type=Path, required=True, help="study directory to write")
+    parser.add_argument(
+        "--out", type=Path, required=True,
+        help="study directory to write; rows already there of participants (or tables) the recordings do not "
+        "cover are kept",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,8 +119,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"asa export-study: {problem}", file=sys.stderr)
         return 2
     rows = collect(r.message for r in read_recording(list(args.recordings)))
-    ds = rows.dataset()
-    write_dataset(args.out, ds)
+    try:
+        ds = merged_with(args.out, rows.dataset())
+        write_dataset(args.out, ds)
+    except DatasetError as exc:
+        print(f"asa export-study: {exc}", file=sys.stderr)
+        return 2
     print(f"asa export-study: {len(rows.trials)} trials, {len(rows.annotations)} annotations, "
           f"{len(rows.predictions)} predictions → {args.out}")  # fmt: skip
     return 0

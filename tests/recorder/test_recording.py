@@ -191,3 +191,40 @@ def test_replay_filters_keys_and_remaps_the_site_and_batch_replay_uses_log_times
     assert schedule_batch(net, select(read_recording(writer.paths[0]), [], [], None)) == 6
     net.run_until(t0 + 10)
     assert [t - t0 for t, _ in arrivals] == [0, 1, 2, 3, 4, 5]
+
+
+def test_a_non_finite_float_is_recorded_as_null_and_comes_back_as_nan(tmp_path):
+    import math
+
+    from common.messages import ArmState, RadarVitals
+
+    t0 = 1_700_000_000_000_000_000
+    nan = float("nan")
+    arm = ArmState(
+        t_ns=t0, pair="left", role="master", q=[0.0] * 6, dq=[nan] * 6, gripper_m=nan, mode="teach", enabled=True
+    )  # fmt: skip  (a PiPER before its first velocity and gripper frames)
+    radar = RadarVitals(t_ns=t0 + 1, device_id="ld6002", breath_bpm=None, heart_bpm=70.0, phases=[0.1, nan, 0.2])
+    writer = RecordingWriter(tmp_path, "rec", {})
+    writer.write("asa/s/arm/left/master/state", arm, log_time_ns=t0)
+    writer.write("asa/s/raw/radar", radar, log_time_ns=t0 + 1)
+    writer.close()
+    got = [r.message for r in read_recording(writer.paths[0])]
+    assert len(got) == 2
+    back_arm, back_radar = got
+    assert all(math.isnan(v) for v in back_arm.dq) and math.isnan(back_arm.gripper_m) and back_arm.q == arm.q
+    assert back_radar.breath_bpm is None and back_radar.heart_bpm == 70.0  # an optional None stays None
+    assert back_radar.phases[0] == 0.1 and math.isnan(back_radar.phases[1])
+
+
+def test_a_file_cut_anywhere_reads_back_a_prefix_of_its_messages(tmp_path):
+    writer = RecordingWriter(tmp_path, "rec", {})
+    sent = _messages(1_700_000_000_000_000_000)
+    for i, (key, msg) in enumerate(sent):
+        writer.write(key, msg, log_time_ns=msg.t_ns + 10, sequence=i)
+    writer.close()
+    data = writer.paths[0].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    for end in range(8, len(data), max(1, len(data) // 300)):  # a disk full or a copy taken mid-write
+        cut.write_bytes(data[:end])
+        got = [(r.key, r.message) for r in read_recording(cut)]
+        assert got == sent[: len(got)]

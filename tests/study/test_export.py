@@ -59,3 +59,45 @@ def test_export_study_writes_the_layout_from_a_recording(tmp_path):
     assert result.returncode == 0, result.stderr
     ds = load_dataset(out)
     assert len(ds.predictions.t_s) == 2 and len(ds.annotations.t_s) == 1 and list(ds.participants.group) == ["C"]
+
+
+def _export(tmp_path, messages, name: str):
+    writer = RecordingWriter(tmp_path / name, name, {})
+    for i, msg in enumerate(messages):
+        writer.write(keys.task_events("s"), msg, log_time_ns=T0 + i)
+    writer.close()
+    out = tmp_path / "study"
+    argv = [sys.executable, "-m", "services.cli", "export-study", str(writer.paths[0]), "--out", str(out)]
+    result = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_export_keeps_what_the_recordings_do_not_hold_annotations_surveys_and_other_participants(tmp_path):
+    out = tmp_path / "study"
+    out.mkdir()
+    # asa annotate's answers and a session's surveys for P01, which no recording carries
+    (out / "annotations.csv").write_text("participant,group,task,trial,t_s,state\nP01,C,2,1,3.5,stressed\n")
+    (out / "surveys.csv").write_text("participant,group,task,item,score\nP01,C,2,trust,7\n")
+    without_self_reports = [m for m in _messages() if not isinstance(m, SelfAnnotation)]
+    _export(tmp_path, without_self_reports, "p01")
+    ds = load_dataset(out)
+    assert [(a.participant, a.t_s, a.state) for a in ds.annotations.rows()] == [("P01", 3.5, "stressed")]
+    assert [(s.participant, s.item, s.score) for s in ds.surveys.rows()] == [("P01", "trust", 7.0)]
+    # another participant's recording, exported into the same study: P01's rows stay
+    other = [_ev2(m) for m in _messages()]
+    _export(tmp_path, other, "p02")
+    ds = load_dataset(out)
+    assert sorted(ds.participants.participant.tolist()) == ["P01", "P02"]
+    assert sorted(set(ds.trials.participant.tolist())) == ["P01", "P02"]
+    assert [(a.participant, a.t_s) for a in ds.annotations.rows()] == [("P01", 3.5), ("P02", 1.2)]
+    assert len(ds.predictions) == 4
+
+
+def _ev2(msg):
+    """The message as participant P02 (group A) would have sent it."""
+    import msgspec
+
+    if isinstance(msg, TaskEvent | SelfAnnotation):
+        return msgspec.structs.replace(msg, participant="P02", group="A")
+    return msgspec.structs.replace(msg, operator="P02")
