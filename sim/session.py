@@ -130,6 +130,7 @@ class SimSession:
             for pair in PAIRS
             for role, arm in (("master", self.world.masters[pair]), ("slave", self.world.slaves[pair]))
         ]
+        self._hands_from_masters()  # the masters start at home (folded), not at the hands' rest pose
 
     # inputs
     def on_joint_command(self, role: str, cmd: JointCommand) -> None:
@@ -361,7 +362,7 @@ class SimSession:
             if self.affect is not None:
                 if rec.kind == "error":
                     self.affect.on_error(rec.error or "")
-                elif rec.kind == "progress":
+                elif rec.kind == "progress" and rec.detail == "achieved":  # not a stage lost ("undone")
                     self.affect.on_subgoal_done()
         return out
 
@@ -390,9 +391,17 @@ class SimSession:
         self.trials_run += 1
         self.done = self.trials_run >= len(self.schedule)
         self.next_start_ns = self.t_ns + int(self.plan.rest_s * NS_PER_S)
-        for pair in PAIRS:
-            self.hands.go_rest(0.0, pair)
+        self._hands_from_masters()
         return out
+
+    def _hands_from_masters(self) -> None:
+        """The hands start the next trial (its time 0) where the masters are, and go to rest from there: the
+        planner's times are trial seconds, so a plan left from the last trial would put the master back to
+        where that plan began in one step."""
+        for pair in PAIRS:
+            master = self.world.masters[pair]
+            self.hands.sync(0.0, pair, master.q, master.gripper_m)
+            self.hands.go_rest(0.0, pair)
 
     # sensors and cameras
     def _due(self, name: str, rate_hz: float, t_ns: int) -> bool:

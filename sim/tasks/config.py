@@ -67,6 +67,7 @@ class GraspConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
 class ErrorConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     table_margin_m: float
+    misplace_factor: float  # released within this many goal tolerances of a slot (but not over one): misplaced
 
 
 class LayoutConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -154,6 +155,8 @@ def validate_tasks(config: TasksConfig, table: ObjectTable) -> TasksConfig:
     for name in ("tolerance_m", "close_margin_m", "release_margin_m", "lift_height_m"):
         _positive(f"grasp {name}", getattr(config.grasp, name))
     _positive("errors table_margin_m", config.errors.table_margin_m)
+    if not config.errors.misplace_factor >= 1.0:
+        raise ValueError(f"errors misplace_factor must be ≥ 1 (goal tolerances), got {config.errors.misplace_factor}")
     _positive("layout approach_height_m", config.layout.approach_height_m)
     if config.layout.max_tries < 1 or config.layout.min_gap_m < 0.0:
         raise ValueError("layout max_tries must be ≥ 1 and min_gap_m ≥ 0")

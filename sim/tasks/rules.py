@@ -39,6 +39,24 @@ def slot_under(
     return None if best is None else (best[1], best[2])
 
 
+def slot_missed(
+    item: TaskObject, goals: Iterable[GoalSpec], objects: Mapping[str, TaskObject], factor: float
+) -> tuple[GoalSpec, float] | None:
+    """The goal a released item missed: the nearest slot it is not over, but within `factor` × the goal's
+    tolerance of (released at the cup or the rack, off its slot), with its distance; None when it is nowhere
+    near one (a drop)."""
+    best: tuple[float, GoalSpec] | None = None
+    for goal in goals:
+        host = objects[goal.host]
+        if host is item:
+            continue
+        for slot in host.slots(goal.name):
+            d = float(np.hypot(item.base[0] - slot.xy[0], item.base[1] - slot.xy[1]))
+            if d <= factor * goal.tolerance_xy_m and (best is None or d < best[0]):
+                best = (d, goal)
+    return None if best is None else (best[1], best[0])
+
+
 def refusal(
     goal: GoalSpec, slot: Slot, item: TaskObject, host: TaskObject, occupants: int, lift_m: float
 ) -> str | None:

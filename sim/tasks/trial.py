@@ -165,10 +165,16 @@ class TaskTrial:
         obj.status, obj.holder = "free", None
         found = rules.slot_under(obj, self.spec.goals, self.objects, self._cfg.errors.table_margin_m)
         if found is None:
+            missed = rules.slot_missed(obj, self.spec.goals, self.objects, self._cfg.errors.misplace_factor)
             z = self._fall(obj)
-            self._emit(
-                "error", error="drop", obj=obj, pair=pair, detail=f"{obj.name} dropped; it fell to z = {z:.3f} m"
-            )
+            if missed is not None:
+                goal, d = missed
+                why = (f"{obj.name} released {1000 * d:.0f} mm from a {goal.name} slot (tolerance "
+                       f"{1000 * goal.tolerance_xy_m:.0f} mm); it fell to z = {z:.3f} m")  # fmt: skip
+                self._emit("error", error="misplacement", obj=obj, pair=pair, detail=why)
+            else:
+                why = f"{obj.name} dropped; it fell to z = {z:.3f} m"
+                self._emit("error", error="drop", obj=obj, pair=pair, detail=why)
             return
         goal, slot = found
         host = self.objects[goal.host]

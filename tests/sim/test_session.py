@@ -256,3 +256,42 @@ def test_task_3_tube_is_held_where_the_other_slave_reaches_above_its_middle():
     assert tube.holder == "left"
     above = s.world.to_base("right", tube.base + np.array([0.0, 0.0, tube.height + s.op_cfg.hands.offer_clearance_m]))
     assert s.world.kinematics.ik_top_down(above, np.asarray(s.world.config.home_q, float)) is not None
+
+
+def test_the_masters_never_jump_at_the_session_start_or_between_trials():
+    """The hands begin where the masters are (home) and, after a trial, where that trial left them: the
+    planner's clock restarts with each trial, so a stale plan would snap a master back in one step."""
+    plan = SessionPlan(site="t", participant="P03", group="A", seed=1, tasks=(1,), trials_per_task=2,
+                       camera_hz=0.0, face_hz=0.0, signal_hz=0.0, rest_s=1.0)  # fmt: skip
+    s = SimSession(plan, T0)
+    t, dt_ns = T0, 20_000_000
+    prev = {p: s.world.masters[p].q.copy() for p in ("left", "right")}
+    worst = 0.0
+    while not s.done and t < T0 + 600 * NS_PER_S:
+        t += dt_ns
+        for pair in ("left", "right"):
+            m = s.world.masters[pair]
+            s.on_joint_command("slave", JointCommand(t_ns=t, pair=pair, role="slave", q=m.q.tolist(),
+                                                     gripper_m=m.gripper_m))  # fmt: skip
+        s.step(t)
+        for pair in ("left", "right"):
+            worst = max(worst, float(np.max(np.abs(s.world.masters[pair].q - prev[pair]))))
+            prev[pair] = s.world.masters[pair].q.copy()
+    assert s.trials_run == 2
+    assert worst < 0.05  # rad per 20 ms (2.5 rad/s): a hand's quick move; the jumps were 1.0–1.4 rad
+
+
+def test_a_stage_lost_to_a_drop_is_an_error_to_the_operator_not_a_success():
+    from sim.tasks.records import TaskRecord
+
+    plan = SessionPlan(site="t", lead_in_s=0.0, camera_hz=0.0, face_hz=0.0, signal_hz=0.0, arm_state_hz=0.0)
+    s = SimSession(plan, T0)
+    s.step(T0 + 10_000_000)  # the first trial starts
+    drop = [
+        TaskRecord(1.0, "error", 0.0, object_name="red_block", pair="left", error="drop", detail="dropped"),
+        TaskRecord(1.0, "progress", 0.0, subgoal="grasp red_block", pair="left", detail="undone"),
+    ]
+    s._records(drop)
+    assert s.affect._arousal["error"] > 0.0 and s.affect._arousal["success"] == 0.0
+    s._records([TaskRecord(2.0, "progress", 1 / 6, subgoal="grasp red_block", pair="left", detail="achieved")])
+    assert s.affect._arousal["success"] > 0.0

@@ -149,6 +149,21 @@ def test_release_over_the_goal_places_and_elsewhere_drops(kinematics):
     assert trial.errors["drop"] == 1
 
 
+def test_a_release_at_the_cup_but_off_its_slot_is_a_misplacement_not_a_drop(kinematics):
+    world, trial = new_trial(kinematics, 1)
+    pair, name = trial.pending.pair, trial.pending.item
+    pick(world, trial, pair, name)
+    slot = trial.slots("cup")[0][0]
+    tolerance = next(g.tolerance_xy_m for g in TASKS.task(1).goals if g.name == "cup")
+    toward_pair = np.sign(world.T_world_base(pair)[1, 3] - slot.xy[1])
+    off = np.add(slot.xy, (0.0, 2.0 * tolerance * toward_pair))  # twice the tolerance: what a hurried hand does
+    records = put(world, trial, pair, off, slot.entry_z + 0.012 + 0.01)
+    errors = kinds(records, "error")
+    assert [e.error for e in errors] == ["misplacement"]
+    assert "released 50 mm from a cup slot (tolerance 25 mm)" in errors[0].detail
+    assert trial.objects[name].status == "free" and trial.errors["misplacement"] == 1
+
+
 def test_a_tube_in_an_occupied_rack_hole_is_a_misplacement(kinematics):
     world, trial = new_trial(kinematics, 2)
     slot = trial.slots("rack")[1][0]
