@@ -26,12 +26,15 @@ Result with the defaults in operator.toml, `python -m sim.operator.calibrate --w
 --seed S` (about a minute on 2 cores):
 
     seed  productive  neutral  adverse   adverse T1 / T2 / T3   trial s T1 / T2 / T3
-    1     57.8        29.8     12.3      8.4 / 18.3 / 10.2      92 / 161 / 74
-    2     57.9        29.5     12.6      10.8 / 18.6 / 8.3      72 / 139 / 54
-    3     57.5        28.2     14.2      10.8 / 20.6 / 11.3     79 / 144 / 75
+    1     57.8        30.1     12.1      7.4 / 19.3 / 9.6       93 / 148 / 87
+    2     56.5        29.5     14.0      9.9 / 20.9 / 11.2      76 / 142 / 56
+    3     55.2        30.2     14.6      10.4 / 22.2 / 11.1     81 / 150 / 75
     paper 56.7        29.9     13.4      (Table II, row A)
 
-Mean 57.7 / 29.2 / 13.0; task 2 is the most adverse in every seed. Before this tuning (adverse base logits
+Mean 56.5 / 29.9 / 13.6; task 2 is the most adverse in every seed. (Measured after three fixes to the world:
+a release near a goal's slot is a misplacement rather than a drop, a stage lost to a drop no longer counts as a
+success, and the hands start each trial where the masters are; the tuning below was done before them, at
+57.7 / 29.2 / 13.0.) Before this tuning (adverse base logits
 −3.2, neutral dwell 12 s, start weight 3.0, set against the harness alone) the world gave 59.9 / 32.6 / 7.5 on
 seed 1, and the full 30-participant study's group A 57.0 / 34.4 / 8.6: the harness's task model is slower and
 errs more than the simulated hands, so its adverse share had run high. What the tuning set: the phase weights
