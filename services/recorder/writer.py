@@ -68,8 +68,16 @@ class RecordingWriter:
         return self._file.path if self._file else None
 
     def _open(self, t_ns: int) -> _File:
-        path = self.directory / f"{self.name}-{len(self.paths):03d}.mcap"
-        stream = open(path, "wb")  # noqa: SIM115 - owned by the _File until rotation or close
+        # the next free index: a recorder restarted after a crash (same name) goes on after the files the
+        # crash left, never over them
+        index = len(self.paths)
+        while True:
+            path = self.directory / f"{self.name}-{index:03d}.mcap"
+            try:
+                stream = open(path, "xb")  # noqa: SIM115 - owned by the _File until rotation or close
+                break
+            except FileExistsError:
+                index += 1
         writer = Writer(stream, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
         writer.start(profile="", library="asa-recorder")
         writer.add_metadata("asa.session", self.metadata)

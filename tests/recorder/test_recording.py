@@ -228,3 +228,17 @@ def test_a_file_cut_anywhere_reads_back_a_prefix_of_its_messages(tmp_path):
         cut.write_bytes(data[:end])
         got = [(r.key, r.message) for r in read_recording(cut)]
         assert got == sent[: len(got)]
+
+
+def test_a_recorder_restarted_under_the_same_name_goes_on_after_the_files_it_left(tmp_path):
+    sent = _messages(1_700_000_000_000_000_000)
+    first = RecordingWriter(tmp_path, "p01", {})
+    for i, (key, msg) in enumerate(sent):
+        first.write(key, msg, log_time_ns=msg.t_ns + 10, sequence=i)
+    first.close()  # (or killed: the file stays)
+    again = RecordingWriter(tmp_path, "p01", {})
+    key, msg = sent[0]
+    again.write(key, msg, log_time_ns=msg.t_ns + 10)
+    again.close()
+    assert [p.name for p in again.paths] == ["p01-001.mcap"]
+    assert [(r.key, r.message) for r in read_recording(first.paths[0])] == sent  # untouched
