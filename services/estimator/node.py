@@ -33,6 +33,7 @@ from services.estimator.baseline import (
     load_baseline,
 )
 from services.estimator.core import EstimatorCore
+from services.estimator.fusion.contract import manifest_path
 from services.estimator.motion import MOTION_FEATURE_NAMES
 from services.estimator.physio import PHYSIO_FEATURE_NAMES
 
@@ -90,7 +91,7 @@ class Estimator(Service):
             "face_dim": heads.token_dim,
         }
         self.fusion = FusionModel.load(self.model_path, **self._load_args)
-        self._model_mtime = os.stat(self.model_path).st_mtime_ns
+        self._model_mtime = _files_stamp(self.model_path, manifest_path(self.model_path))
         window = FaceWindow(heads, horizon_s=cfg.face_horizon_s)
         self.core = EstimatorCore(
             cfg.operator, self.fusion, window, cfg.ppg_rate_hz, cfg.physio_window_s, cfg.motion_window_s,
@@ -202,13 +203,12 @@ class Estimator(Service):
         """Reloads the fusion model when its file is replaced (a new export); keeps the old one on failure."""
         from services.estimator.fusion.runtime import FusionModel
 
-        try:
-            mtime = os.stat(self.model_path).st_mtime_ns
-        except OSError:
+        stamp = _files_stamp(self.model_path, manifest_path(self.model_path))
+        if stamp is None or stamp == self._model_mtime:
             return
-        if mtime == self._model_mtime:
-            return
-        self._model_mtime = mtime
+        # the model and its manifest, as a pair: an export writes one, then the other, and a half-new pair is
+        # refused now and tried again when the other file lands
+        self._model_mtime = stamp
         try:
             self.fusion = FusionModel.load(self.model_path, **self._load_args)
         except (OSError, ValueError) as exc:
@@ -228,3 +228,11 @@ class Estimator(Service):
             "model_reloads": float(self.reloads),
             "normalized": float(self.core.normalizer is not None),
         }
+
+
+def _files_stamp(*paths: Path) -> tuple[tuple[int, int], ...] | None:
+    """(mtime, size) of each file, None while any is missing."""
+    try:
+        return tuple((st.st_mtime_ns, st.st_size) for st in (os.stat(p) for p in paths))
+    except OSError:
+        return None

@@ -152,3 +152,28 @@ def test_the_model_is_reloaded_when_its_file_is_replaced(tmp_path):
     os.utime(model, ns=(st.st_atime_ns, st.st_mtime_ns + 10_000_000))
     rig.run(1.5)
     assert rig.svc.service.reloads == 1
+
+
+def test_an_export_that_lands_the_model_before_its_manifest_is_reloaded_once_both_are_in(tmp_path):
+    import hashlib
+    import json
+
+    import onnx
+
+    model = tmp_path / "fusion.onnx"
+    shutil.copy(MODEL, model)
+    shutil.copy(MODEL.with_suffix(".json"), model.with_suffix(".json"))
+    rig = Rig(model_path=model)
+    rig.run(1.0)
+    old_id = rig.svc.service.fusion.model_id
+    new = onnx.load(str(MODEL))
+    new.doc_string = "retrained"  # another model file, the same graph
+    onnx.save(new, str(model))  # the exporter's first file ...
+    rig.run(1.5)
+    assert rig.svc.service.reloads == 0 and rig.svc.service.fusion.model_id == old_id  # refused: old manifest
+    manifest = json.loads(MODEL.with_suffix(".json").read_text())
+    sha = hashlib.sha256(model.read_bytes()).hexdigest()
+    manifest |= {"onnx_sha256": sha, "model_id": f"fusion-{sha[:12]}"}
+    model.with_suffix(".json").write_text(json.dumps(manifest))  # ... and its manifest, later
+    rig.run(1.5)
+    assert rig.svc.service.reloads == 1 and rig.svc.service.fusion.model_id == f"fusion-{sha[:12]}"

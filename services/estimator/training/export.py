@@ -13,6 +13,7 @@ import datetime as dt
 import hashlib
 import json
 import logging
+import os
 import warnings
 from dataclasses import asdict
 from pathlib import Path
@@ -94,21 +95,25 @@ def _sha256(path: Path) -> str:
 
 
 def export_onnx(model: TrainedModel, path: Path) -> dict:
-    """Write `path` (.onnx) and its manifest (same stem, .json); returns the manifest."""
+    """Write `path` (.onnx) and its manifest (same stem, .json); returns the manifest. Both are written beside
+    their places and moved there when complete, the manifest last: an estimator serving `path` never reads a
+    half-written model, and reloads the pair once both are in."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    staged = path.with_name(f".{path.name}.tmp")
     net = model.net.eval()
-    exporter = _export(FusionProbabilities(net), random_inputs(net, 2, seed=1), path)
-    error = parity_error(net, path)
+    exporter = _export(FusionProbabilities(net), random_inputs(net, 2, seed=1), staged)
+    error = parity_error(net, staged)
     if not error <= PARITY_TOLERANCE:
+        staged.unlink(missing_ok=True)
         raise RuntimeError(f"{path}: ONNX Runtime differs from torch by {error:.3g} (limit {PARITY_TOLERANCE:g})")
     d = net.dims
     widths = input_widths(d.face, d.physio, d.motion)
     manifest = {
         "format_version": FORMAT_VERSION,
-        "model_id": f"fusion-{_sha256(path)[:12]}",
+        "model_id": f"fusion-{_sha256(staged)[:12]}",
         "onnx_file": path.name,
-        "onnx_sha256": _sha256(path),
+        "onnx_sha256": _sha256(staged),
         "inputs": [
             {"name": n, "shape": ["batch", w] if w else ["batch"], "dtype": "float32"} for n, w in widths.items()
         ],
@@ -140,5 +145,8 @@ def export_onnx(model: TrainedModel, path: Path) -> dict:
         "onnxruntime_version": ort.__version__,
         "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
     }
-    manifest_path(path).write_text(json.dumps(manifest, indent=2) + "\n")
+    staged_manifest = manifest_path(staged)
+    staged_manifest.write_text(json.dumps(manifest, indent=2) + "\n")
+    os.replace(staged, path)
+    os.replace(staged_manifest, manifest_path(path))
     return manifest
