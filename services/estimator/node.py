@@ -82,13 +82,17 @@ class Estimator(Service):
         dim = self.encoder.backbone.embedding_dim
         if heads_path.exists():
             weights = FaceHeadWeights.load(heads_path, embedding_dim=dim)
+            ctx.log.info("face heads from %s", heads_path)
         else:
             weights = FaceHeadWeights.untrained(dim)
+            ctx.log.info("face heads: the untrained default (no %s)", heads_path)
         heads = FaceHeads(weights)
+        # a model trained on another backbone's tokens (the synthetic pilot's, HSEmotion's) is refused
         self._load_args = {
             "physio_names": PHYSIO_FEATURE_NAMES,
             "motion_names": MOTION_FEATURE_NAMES,
             "face_dim": heads.token_dim,
+            "backbone": type(self.encoder.backbone).__name__,
         }
         self.fusion = FusionModel.load(self.model_path, **self._load_args)
         self._model_mtime = _files_stamp(self.model_path, manifest_path(self.model_path))

@@ -177,3 +177,14 @@ def test_an_export_that_lands_the_model_before_its_manifest_is_reloaded_once_bot
     model.with_suffix(".json").write_text(json.dumps(manifest))  # ... and its manifest, later
     rig.run(1.5)
     assert rig.svc.service.reloads == 1 and rig.svc.service.fusion.model_id == f"fusion-{sha[:12]}"
+
+
+def test_a_model_trained_on_another_face_backbone_is_refused_at_start(tmp_path):
+    import json
+
+    model = tmp_path / "fusion.onnx"
+    shutil.copy(MODEL, model)
+    manifest = json.loads(MODEL.with_suffix(".json").read_text())
+    model.with_suffix(".json").write_text(json.dumps(manifest | {"backbone": "synthetic"}))
+    with pytest.raises(ValueError, match="face backbone"):
+        Rig(model_path=model)
