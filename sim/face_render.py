@@ -165,6 +165,17 @@ def render_face(
         patch = cv2.warpAffine(patch, rot, (n, n), flags=cv2.INTER_LINEAR, borderValue=BACKGROUND)
     frame = _background((width, height)).copy()
     _place(frame, patch, width / 2 + scale * params.head_dx, height / 2 + scale * params.head_dy)
+    return _sensed(frame, rng)
+
+
+def render_no_face(size: tuple[int, int] = (640, 480), rng: np.random.Generator | None = None) -> np.ndarray:
+    """A frame of the face camera with nobody in view (the operator turned away or left): its background and,
+    with `rng`, the same sensor noise as `render_face`."""
+    return _sensed(_background(size).copy(), rng)
+
+
+def _sensed(frame: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+    height, width = frame.shape
     if rng is not None:
         plus, minus = _noise((width, height))
         ox, oy = (int(v) for v in rng.integers(0, NOISE_PAD, size=2))

@@ -68,6 +68,10 @@ class PolarLink:
         self._pending[kind] = ([all_t], [all_rows]) if len(all_t) else ([], [])
         return out
 
+    def disconnect(self) -> None:
+        """The BLE link dropped: the samples of frames not yet sent are lost with it."""
+        self._pending = {k: ([], []) for k in FRAMING}
+
     def heart_rate(self, t_ns: int, bpm: float, beat_times_ns: list[int]) -> BleNotification:
         """A Heart Rate Measurement with the RR intervals of the beats since the last one."""
         rr = [float(v) / 1e6 for v in np.diff(beat_times_ns)] if len(beat_times_ns) > 1 else []

@@ -22,7 +22,7 @@ from common.time import NS_PER_S
 from sim.annotation import annotate, flag_moments
 from sim.camera.config import load_camera_config
 from sim.camera.rgbd import RgbdCamera
-from sim.face_render import render_face
+from sim.face_render import render_face, render_no_face
 from sim.links import PolarLink, RadarLink
 from sim.operator.affect import AffectContext, AffectProcess
 from sim.operator.config import OperatorConfig, load_operator_config
@@ -438,9 +438,13 @@ class SimSession:
                 self._beats[side] = self._beats[side][-1:]
         if self._due("camera", self.plan.camera_hz, t_ns):
             out.append((keys.sim_rgbd_camera(site, self.camera.config.camera_id), self._rgbd(t_ns)))
-        if self._due("face", self.plan.face_hz, t_ns) and self._fault("face") != "lost":
+        if self._due("face", self.plan.face_hz, t_ns):
             params = self.face.step(1.0 / self.plan.face_hz, self.state)
-            img = render_face(params, self.plan.face_size, rng=np.random.default_rng([self.plan.seed, self._seq]))
+            rng = np.random.default_rng([self.plan.seed, self._seq])
+            if self._fault("face") == "lost":  # the camera streams on; nobody is in its view
+                img = render_no_face(self.plan.face_size, rng=rng)
+            else:
+                img = render_face(params, self.plan.face_size, rng=rng)
             self._seq += 1
             out.append((keys.sim_face_camera(site), encode_face_frame(t_ns, "sim-face", img, self._seq)))
         return out
@@ -457,9 +461,10 @@ class SimSession:
                                             perfusion=d.perfusion, fault=ppg_fault)  # fmt: skip
             self._beats[side] += list(self.ppg[side].pop_beats())
             chunk = self.imu[side].step(t_ns, self.forearm[side], tremor=d.tremor)
-            if fault == "disconnect":
-                continue  # the link is down: the sensor's data goes nowhere
             link = self.polar[side]
+            if fault == "disconnect":
+                link.disconnect()  # the link is down: the sensor's data goes nowhere
+                continue
             notes = link.push("ppg", t, counts)
             for kind, (ti, vi) in chunk.items():
                 notes += link.push(kind, ti, vi)

@@ -174,14 +174,27 @@ class SimPolarDevice(HubDevice):
         self.decoder = PmdStreamDecoder(
             OffsetEstimator(window=config.offset_window, jump_threshold_ns=int(config.clock_jump_ms * 1e6))
         )
-        for kind in config.enabled_streams:
+        self._configure()
+
+    def _configure(self) -> None:
+        for kind in self.config.enabled_streams:
             # what the simulated Verity's start responses report (1.0 where it gives no factor)
-            self.decoder.configure(kind, factor=SIM_PMD_FACTORS[kind.value], sample_rate_hz=_rate(config, kind))
+            factor, rate = SIM_PMD_FACTORS[kind.value], _rate(self.config, kind)
+            self.decoder.configure(kind, factor=factor, sample_rate_hz=rate)
+
+    def _reconnected(self) -> None:
+        """Data after the link was down longer than the stale limit: on a real Verity the client reconnected and
+        started the streams again, so their frame timing starts afresh (P = 0, REFERENCE §Polar)."""
+        self.decoder.reset()
+        self._configure()
+        self.reconnects += 1
 
     def start(self, ctx: ServiceContext, sink: SampleSink) -> None:
         def on_notify(_key: str, note: BleNotification) -> None:
             now = ctx.now_ns()
             if note.characteristic == PMD_DATA_UUID:
+                if self.last_data_ns and now - self.last_data_ns > self.stale_after_ns:
+                    self._reconnected()
                 try:
                     batch = self.decoder.decode(note.data, now)
                 except PmdDecodeError as exc:

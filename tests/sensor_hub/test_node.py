@@ -157,3 +157,27 @@ def test_one_polar_per_side_is_enforced():
         from services.sensor_hub.node import make_devices
 
         make_devices(load_and_make)
+
+
+def test_after_a_link_outage_the_streams_restart_and_their_samples_keep_the_sensor_rate():
+    """A Verity that went silent past the stale limit was reconnected (the client restarts its streams): the
+    first frame after it is spaced by the rate, not spread over the outage."""
+    hub = Hub()
+    frames, _ = _ppg_frames(10)
+    for frame in frames[:4]:
+        hub.notify("left", pmd.PMD_DATA_UUID, frame)
+        hub.run(12 / 55)
+    hub.run(3.0)  # the link is down for 3 s; the device's clock runs on
+    rng = np.random.default_rng(4)
+    device_t = 790 * 10**15 + 4 * 12 * NS_PER_S // 55 + 3 * NS_PER_S
+    for _ in range(3):
+        device_t += 12 * NS_PER_S // 55
+        raw = 200_000 + np.cumsum(rng.integers(-300, 300, size=(12, 4)), axis=0)
+        hub.notify("left", pmd.PMD_DATA_UUID, encode_delta_frame(M.PPG, device_t, raw, frame_type=0, reference_bits=24))
+        hub.run(12 / 55)
+    after = hub.got["PpgBatch"][4:]
+    assert len(after) == 3
+    for batch in after:
+        assert np.allclose(np.diff(batch.sample_t_ns), NS_PER_S / 55, rtol=0.02)
+    (left,) = [d for d in hub.svc.service.devices if d.device_id == "sim-polar-left"]
+    assert left.reconnects == 1

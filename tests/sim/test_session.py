@@ -114,6 +114,27 @@ def test_a_ble_disconnect_fault_silences_that_side_only():
     assert in_fault(left) == [] and len(in_fault(right)) > 10
 
 
+def test_a_face_lost_fault_keeps_the_camera_streaming_frames_with_nobody_in_them():
+    import cv2
+
+    from services.estimator.face.tracking import HAAR_FRONTAL
+
+    plan = SessionPlan(site="t", tasks=(1,), trials_per_task=1, faults=[(1.0, 3.0, "face", "lost")])
+    _, out = _run(plan, 4.0, relay=False)
+    frames = [m for _, m in out if isinstance(m, FaceFrame)]
+    assert len(frames) == round(4.0 * plan.face_hz)  # no gap in the stream
+    cascade = cv2.CascadeClassifier(HAAR_FRONTAL)
+
+    def faces(frame: FaceFrame) -> int:
+        gray = cv2.cvtColor(decode_face_frame(frame), cv2.COLOR_RGB2GRAY)
+        return len(cascade.detectMultiScale(gray, 1.1, 5, minSize=(48, 48)))
+
+    during = [f for f in frames if T0 + 1.2 * NS_PER_S < f.t_ns < T0 + 2.9 * NS_PER_S]
+    outside = [f for f in frames if f.t_ns < T0 + 0.9 * NS_PER_S or f.t_ns > T0 + 3.1 * NS_PER_S]
+    assert during and all(faces(f) == 0 for f in during)
+    assert outside and all(faces(f) == 1 for f in outside)
+
+
 def test_a_scripted_state_drives_the_operator_face_and_heart_rate():
     plan = SessionPlan(site="t", tasks=(1,), trials_per_task=1, scripted_states=[(0.0, 30.0, "stressed")])
     s, _ = _run(plan, 15.0, relay=False)
