@@ -16,7 +16,8 @@ from services.estimator.ppg import NS_PER_S, TimedRing
 RR_PLAUSIBLE_MS = (300.0, 2000.0)
 OUTLIER_REL = 0.20
 MEDIAN_OF = 9
-# Fewer plausible RR than this and there is no median to screen against: the RR is accepted as is.
+# The median needs this many plausible RR: the first RR of a chain with no reference wait (unscreened, not yet
+# counted) until it has them, then are screened against it, retroactively.
 MIN_HISTORY = 3
 MIN_RR_FOR_MEAN = 3
 MIN_DIFFS = 2
@@ -43,6 +44,11 @@ class RRTracker:
     An RR outside 300–2000 ms is implausible; a plausible RR deviating > 20 % from the median of the last 9
     plausible RR is an outlier. The median runs over plausible RR, outliers included, so that a sustained change in
     heart rate takes over the reference after about five beats instead of being rejected for ever.
+
+    A gap breaks the chain of beats but keeps the reference (a heart rate does not jump over a dropped second);
+    at the start, or after `reset(reference=False)` (a re-tuned detector), the first RR wait until MIN_HISTORY
+    plausible ones give a median, and are screened against it then: a missed beat among them is an outlier as it
+    would be later in the chain. They become known when they are screened.
     """
 
     def __init__(self, window_s: float) -> None:
@@ -51,18 +57,22 @@ class RRTracker:
         capacity = int(np.ceil(window_s / 0.3)) + 8
         self._rows = TimedRing(capacity, 4)
         self._history: deque[float] = deque(maxlen=MEDIAN_OF)
+        self._waiting: list[tuple[int, float]] = []  # (end-beat time, RR ms) of RR awaiting a reference
         self._last_beat_ns: int | None = None
         self._prev_accepted = False
 
-    def reset(self) -> None:
-        """Break the beat sequence (a gap): the next beat starts a new RR chain; stored intervals stay."""
+    def reset(self, reference: bool = True) -> None:
+        """Break the beat sequence (a gap): the next beat starts a new RR chain; stored intervals stay, and so
+        does the screening reference unless `reference` is False (the detector was re-tuned)."""
         self._last_beat_ns = None
         self._prev_accepted = False
-        self._history.clear()
+        if not reference:
+            self._history.clear()
+        self._waiting.clear()  # too few to screen: a chain of one or two RR before a gap is not used
 
     def clear(self) -> None:
         """Forget everything, stored intervals included (the clock was reset)."""
-        self.reset()
+        self.reset(reference=False)
         self._rows.clear()
 
     def add_beat(self, t_ns: int, known_ns: int) -> None:
@@ -70,20 +80,37 @@ class RRTracker:
         if prev is None:
             return
         rr = (t_ns - prev) / 1e6
-        status = self._classify(rr)
+        if len(self._history) >= MIN_HISTORY and not self._waiting:
+            self._store(t_ns, known_ns, rr, self._classify(rr))
+            return
+        self._waiting.append((t_ns, rr))
+        if RR_PLAUSIBLE_MS[0] <= rr <= RR_PLAUSIBLE_MS[1]:
+            self._history.append(rr)
+        if len(self._history) >= MIN_HISTORY:  # a reference at last: screen the waiting RR against it
+            reference = float(np.median(self._history))
+            for end_ns, rr_ms in self._waiting:
+                self._store(end_ns, known_ns, rr_ms, self._status(rr_ms, reference))
+            self._waiting.clear()
+
+    def _store(self, end_ns: int, known_ns: int, rr_ms: float, status: float) -> None:
         contiguous = status == ACCEPTED and self._prev_accepted
         self._prev_accepted = status == ACCEPTED
-        row = np.array([[(t_ns - known_ns) / 1e6, rr, status, float(contiguous)]])
+        row = np.array([[(end_ns - known_ns) / 1e6, rr_ms, status, float(contiguous)]])
         self._rows.extend(np.array([known_ns], np.int64), row)
 
     def _classify(self, rr_ms: float) -> float:
+        """The status of an RR against the median of the plausible RR before it (which it then joins)."""
         if not RR_PLAUSIBLE_MS[0] <= rr_ms <= RR_PLAUSIBLE_MS[1]:
             return IMPLAUSIBLE
-        reference = float(np.median(self._history)) if len(self._history) >= MIN_HISTORY else None
+        reference = float(np.median(self._history))
         self._history.append(rr_ms)
-        if reference is not None and abs(rr_ms - reference) > OUTLIER_REL * reference:
-            return OUTLIER
-        return ACCEPTED
+        return self._status(rr_ms, reference)
+
+    @staticmethod
+    def _status(rr_ms: float, reference: float) -> float:
+        if not RR_PLAUSIBLE_MS[0] <= rr_ms <= RR_PLAUSIBLE_MS[1]:
+            return IMPLAUSIBLE
+        return OUTLIER if abs(rr_ms - reference) > OUTLIER_REL * reference else ACCEPTED
 
     def stats(self, t_ns: int, window_s: float) -> HrvStats:
         """HRV of the RR whose both beats lie within (t − window, t] and were known by t."""

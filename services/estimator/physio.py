@@ -140,7 +140,7 @@ class PhysioExtractor:
         self._rate = rate_hz
         self._bandpass = CausalBandpass(rate_hz)
         self._detector = CausalElgendi(rate_hz)
-        self._rr.reset()
+        self._rr.reset(reference=False)  # RR from the mis-tuned detector are no reference
         if self._ppg.capacity < self._ring_capacity(rate_hz):
             self._ppg = TimedRing(self._ring_capacity(rate_hz), 2)
 

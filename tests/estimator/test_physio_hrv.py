@@ -67,10 +67,31 @@ def test_a_sustained_heart_rate_change_is_adopted_after_a_few_beats():
 
 
 def test_too_few_intervals_give_nan_for_the_caller_to_mask():
-    tracker, now = track([800.0, 810.0])
+    tracker, now = track([800.0, 810.0])  # two RR: no reference to screen them yet, so none is known
     stats = tracker.stats(now, 60.0)
-    assert np.isnan(stats.hr_mean_bpm) and np.isnan(stats.rmssd_ms)
-    assert stats.rr_outlier_frac == 0.0
+    assert np.isnan(stats.hr_mean_bpm) and np.isnan(stats.rmssd_ms) and np.isnan(stats.rr_outlier_frac)
+    tracker, now = track([800.0, 810.0, 790.0])
+    stats = tracker.stats(now, 60.0)
+    assert stats.hr_mean_bpm == pytest.approx(60_000 / 800.0) and stats.rr_outlier_frac == 0.0
+
+
+def test_a_missed_beat_at_the_start_of_a_chain_is_screened_as_later_in_it():
+    rr = [1600.0, *[800.0 + 5 * (i % 3) for i in range(10)]]  # the first beat after the start went undetected
+    tracker, now = track(rr)
+    stats = tracker.stats(now, 60.0)
+    assert stats.rr_outlier_frac == pytest.approx(1 / 11)
+    assert stats.sdnn_ms < 10.0 and stats.hr_mean_bpm == pytest.approx(60_000 / np.mean(rr[1:]))
+
+
+def test_a_gap_keeps_the_reference_so_a_missed_beat_right_after_it_is_an_outlier():
+    tracker, now = track([800.0] * 10)
+    tracker.reset()  # a gap in the PPG: a new chain of beats
+    t = now + 5 * NS
+    for rr in (0.0, 1600.0, 800.0, 810.0, 790.0):
+        t += int(rr * MS)
+        tracker.add_beat(t, t + 400 * MS)
+    stats = tracker.stats(t + 400 * MS, 60.0)
+    assert stats.rr_outlier_frac == pytest.approx(1 / 14)
 
 
 def test_only_intervals_inside_the_window_and_known_by_t_count():
