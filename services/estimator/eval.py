@@ -17,8 +17,10 @@ from common.messages import AffectEstimate
 from common.runtime import start_batch
 from services.recorder.reader import read_metadata, read_recording, recordings_problem
 from services.recorder.replay import schedule_batch, select
+from services.study.dataset import load_table
 from services.study.estimation import estimation_json, evaluate_methods
 from services.study.export import collect
+from services.study.tables import Annotations, DatasetError
 
 RERUN = "rerun"
 
@@ -41,7 +43,9 @@ def rerun_estimates(recordings: list[Path], model: Path | None, operator: str) -
     svc = start_batch(Estimator, load_config(None, EstimatorConfig, overrides), network)
     out: list[AffectEstimate] = []
     network.session().subscribe(keys.affect(site, "*"), AffectEstimate, lambda k, m: out.append(m), capacity=1 << 16)
-    messages = select(read_recording(recordings), ["raw/**", "sensor/**"], [], None)
+    # the samples, the sensors' status, and the operator's baseline (a session normalised live is rerun
+    # normalised too)
+    messages = select(read_recording(recordings), ["raw/**", "sensor/**", "study/baseline/**"], [], None)
     last = 0
     for _key, rec in messages:
         last = max(last, rec.log_time_ns)
@@ -54,7 +58,16 @@ def rerun_estimates(recordings: list[Path], model: Path | None, operator: str) -
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--recording", type=Path, nargs="+", required=True, help="recording file(s) (.mcap)")
     parser.add_argument("--model", type=Path, default=None, help="fusion ONNX (default: the estimator's config)")
-    parser.add_argument("--operator", default="p01", help="the operator id the estimates carry")
+    parser.add_argument(
+        "--operator",
+        default=None,
+        help="the operator id the estimates carry (default: the recording's participant, else p01)",
+    )
+    parser.add_argument(
+        "--annotations", type=Path, default=None,
+        help="an annotations.csv to score against (what `asa annotate --out DIR` writes), besides the "
+        "recording's own self-annotations",
+    )  # fmt: skip
     parser.add_argument("--tolerance-s", type=non_negative_seconds, default=3.0)
     parser.add_argument("--out", type=Path, default=None, help="write estimation.json here")
 
@@ -65,13 +78,28 @@ def run(args: argparse.Namespace) -> int:
         print(f"asa eval: {problem}", file=sys.stderr)
         return 2
     rows = collect(r.message for r in read_recording(list(args.recording)))
-    for estimate in rerun_estimates(list(args.recording), args.model, args.operator):
+    if args.annotations is not None:
+        try:
+            table, _ = load_table(args.annotations, Annotations)
+        except (DatasetError, OSError) as exc:
+            print(f"asa eval: {exc}", file=sys.stderr)
+            return 2
+        rows.annotations.extend(table.rows())
+    if len(rows.dataset().annotations.t_s) == 0:  # said before the rerun, which takes a while
+        where = "the recording" + (f" or {args.annotations}" if args.annotations is not None else "")
+        print(f"asa eval: {where} has no self-annotations of a finished trial to score against "
+              "(the participant's answers: --annotations DIR/annotations.csv)", file=sys.stderr)  # fmt: skip
+        return 2
+    operator = args.operator or read_metadata(args.recording[0]).get("asa.session", {}).get("participant") or "p01"
+    try:
+        estimates = rerun_estimates(list(args.recording), args.model, operator)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"asa eval: {exc}", file=sys.stderr)
+        return 2
+    for estimate in estimates:
         if estimate.available:
             rows.add_estimate(estimate, RERUN)
     ds = rows.dataset()
-    if len(ds.annotations.t_s) == 0:
-        print("asa eval: the recording has no self-annotations of a finished trial to score against", file=sys.stderr)
-        return 2
     doc = estimation_json(evaluate_methods(ds, tolerance_s=args.tolerance_s))
     for method, m in doc["methods"].items():
         scores = f"accuracy {m['accuracy']:.3f}, weighted F1 {m['weighted_f1']:.3f}, coverage {m['coverage']:.2f}"
