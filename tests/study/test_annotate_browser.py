@@ -39,13 +39,13 @@ SPACING = "2"
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
-    """16 s of a simulated group-C session (an adverse spell from 6 s, so an assist episode) recorded to MCAP."""
+    """28 s of a simulated group-C session (an adverse spell from 6 s: an assist episode by about 23 s) recorded to MCAP."""
     directory = tmp_path_factory.mktemp("rec")
     net = InProcNetwork("ann")
     recorder = [f"directory={str(directory)!r}", "name='session'", NOT_RECORDED]
     stack = start_stack(net, overrides={"sim": SIM, "recorder": recorder}, with_recorder=True)
     try:
-        net.run_for(16.0)
+        net.run_for(28.0)
     finally:
         stack.close()
     (path,) = sorted(directory.glob("session-*.mcap"))
@@ -57,7 +57,7 @@ def test_a_recorded_session_is_flagged_at_its_assist_episode_and_the_estimators_
     reasons = {r.kind for f in flags for r in f.reasons}
     assert {"assist_start", "assist_end", "category_change"} <= reasons, [f.reasons for f in flags]
     assert all(f.trial.participant == "p01" and f.trial.group == "C" and f.trial.task == 1 for f in flags)
-    assert all(0 <= f.t_s <= 16.0 for f in flags) and [f.t_s for f in flags] == sorted(f.t_s for f in flags)
+    assert all(0 <= f.t_s <= 28.0 for f in flags) and [f.t_s for f in flags] == sorted(f.t_s for f in flags)
 
 
 class Annotate:

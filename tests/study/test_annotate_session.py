@@ -109,6 +109,23 @@ def test_the_review_of_a_changed_recording_is_not_resumed(tmp_path, recording):
         open_review(tmp_path, [recording], _flags)
 
 
+def test_the_review_of_a_recording_still_being_written_is_resumed_and_its_answers_restored(tmp_path, recording):
+    out = tmp_path / "study"
+    open_review(out, [recording], _flags).answer(0, "sad")
+    with open(recording, "ab") as f:
+        f.write(b" ... and the recorder wrote on")  # the live recorder, or the next file of a rotation
+    (out / "annotations.csv").write_text("participant,group,task,trial,t_s,state\n")  # (emptied meanwhile)
+    rotated = tmp_path / "session-001.mcap"
+    rotated.write_bytes(b"the next file")
+    again = open_review(out, [recording, rotated], _flags)
+    assert again.answers == {0: "sad"}
+    assert _csv(out / "annotations.csv")[1:] == ["P07,C,2,1,4.0,sad"]
+    with open(recording, "r+b") as f:
+        f.write(b"X")  # rewritten, not written on: another recording
+    with pytest.raises(SessionError, match="--restart"):
+        open_review(out, [recording, rotated], _flags)
+
+
 def _recording(tmp_path, messages) -> str:
     writer = RecordingWriter(tmp_path / "rec", "r", {"participant": "P07", "group": "C"})
     for i, msg in enumerate(messages):

@@ -9,6 +9,7 @@ at the same participant, group, task, trial and t_s.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Callable, Iterable, Sequence
@@ -80,7 +81,31 @@ def state_path(out: Path, recording_name: str) -> Path:
 
 
 def recording_identity(paths: Sequence[Path]) -> list[dict[str, Any]]:
-    return [{"name": Path(p).name, "bytes": Path(p).stat().st_size} for p in paths]
+    return [{"name": Path(p).name, "bytes": Path(p).stat().st_size, "sha256": _digest(Path(p))} for p in paths]
+
+
+def _digest(path: Path, size: int | None = None) -> str:
+    """sha256 of the file's first `size` bytes (all of it by default)."""
+    h, left = hashlib.sha256(), path.stat().st_size if size is None else size
+    with open(path, "rb") as f:
+        while left > 0 and (chunk := f.read(min(left, 1 << 20))):
+            h.update(chunk)
+            left -= len(chunk)
+    return h.hexdigest()
+
+
+def _grown_from(saved: list[dict[str, Any]], paths: Sequence[Path]) -> bool:
+    """Whether these files are the saved ones, or the saved ones written on (a recorder still recording, the
+    next file of a rotation): the same names, each at least as long and beginning with the same bytes."""
+    if [r["name"] for r in saved] != [Path(p).name for p in paths[: len(saved)]] or len(paths) < len(saved):
+        return False
+    for r, p in zip(saved, paths, strict=False):
+        size = Path(p).stat().st_size
+        if size < r["bytes"] or ("sha256" in r and _digest(Path(p), r["bytes"]) != r["sha256"]):
+            return False
+        if "sha256" not in r and size != r["bytes"]:
+            return False
+    return True
 
 
 def open_review(
@@ -93,12 +118,13 @@ def open_review(
     path = state_path(out, identity[0]["name"])
     if path.exists() and not restart:
         review = _load(out, path)
-        if review.recording != identity:
+        if not _grown_from(review.recording, paths):
             raise SessionError(
                 f"{path} is the review of {_names(review.recording)}, not of {_names(identity)} as they are now; "
                 "pass --restart to begin this recording's review again"
             )
-        return review
+        review.save()  # the answers back in annotations.csv, whatever has happened to it since
+        return review  # its moments: those of the recording as it was when the review began
     earlier: set[tuple] = set()
     if path.exists():  # restart: the earlier review's rows go with it
         try:
