@@ -18,7 +18,7 @@ GEMM_W = RNG.normal(size=(len(HSEMOTION_LABELS), FEATURES)).astype(np.float32)
 GEMM_B = RNG.normal(size=len(HSEMOTION_LABELS)).astype(np.float32)
 
 
-def _tiny_hsemotion() -> onnx.ModelProto:
+def _tiny_hsemotion(outputs: int = len(HSEMOTION_LABELS)) -> onnx.ModelProto:
     nodes = [
         helper.make_node("Conv", ["input", "conv_w"], ["conv"], pads=[1, 1, 1, 1]),
         helper.make_node("Relu", ["conv"], ["relu"]),
@@ -30,10 +30,23 @@ def _tiny_hsemotion() -> onnx.ModelProto:
         nodes,
         "tiny_hsemotion",
         [helper.make_tensor_value_info("input", TensorProto.FLOAT, ["N", 3, SIZE, SIZE])],
-        [helper.make_tensor_value_info("logits", TensorProto.FLOAT, ["N", len(HSEMOTION_LABELS)])],
-        [numpy_helper.from_array(a, n) for a, n in ((CONV_W, "conv_w"), (GEMM_W, "fc_w"), (GEMM_B, "fc_b"))],
+        [helper.make_tensor_value_info("logits", TensorProto.FLOAT, ["N", outputs])],
+        [
+            numpy_helper.from_array(a, n)
+            for a, n in ((CONV_W, "conv_w"), (_gemm_w(outputs), "fc_w"), (_gemm_b(outputs), "fc_b"))
+        ],
     )
     return helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+
+
+def _gemm_w(outputs: int) -> np.ndarray:
+    """The emotion rows, then (a multi-task model's) valence and arousal rows."""
+    extra = np.full((max(0, outputs - len(GEMM_W)), FEATURES), 5.0, np.float32)
+    return np.vstack([GEMM_W, extra])[:outputs]
+
+
+def _gemm_b(outputs: int) -> np.ndarray:
+    return np.concatenate([GEMM_B, np.full(max(0, outputs - len(GEMM_B)), 9.0, np.float32)])[:outputs]
 
 
 def _features(x: np.ndarray) -> np.ndarray:
@@ -96,3 +109,30 @@ def test_hsemotion_backbone_preprocesses_imagenet_style_and_softmaxes_logits(tmp
 def test_missing_hsemotion_file_says_where_to_get_it(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="EmotiEffLib"):
         HSEmotionBackbone(tmp_path / "enet_b0_8_best_afew.onnx")
+
+
+def test_a_valence_arousal_multi_task_model_gives_its_first_eight_outputs_as_the_emotions(tmp_path: Path) -> None:
+    plain, mtl = tmp_path / "enet_b0_8_best_afew.onnx", tmp_path / "enet_b0_8_va_mtl.onnx"
+    onnx.save(_tiny_hsemotion(), str(plain))
+    onnx.save(_tiny_hsemotion(len(HSEMOTION_LABELS) + 2), str(mtl))  # + valence, arousal (large logits)
+    crop = RNG.integers(0, 256, (SIZE, SIZE, 3), dtype=np.uint8)
+    a, b = HSEmotionBackbone(plain).infer(crop), HSEmotionBackbone(mtl).infer(crop)
+    assert list(b.emotions) == list(HSEMOTION_LABELS)
+    np.testing.assert_allclose(list(b.emotions.values()), list(a.emotions.values()), rtol=1e-5)
+    onnx.save(_tiny_hsemotion(5), str(tmp_path / "other.onnx"))
+    with pytest.raises(ValueError, match="5 outputs"):
+        HSEmotionBackbone(tmp_path / "other.onnx")
+
+
+def test_the_estimator_serves_the_hsemotion_backbone_it_is_configured_with(tmp_path: Path) -> None:
+    from common.bus import InProcNetwork
+    from common.config import load_config
+    from common.runtime import start_batch
+    from services.estimator.node import Estimator, EstimatorConfig
+
+    path = tmp_path / "enet_b0_8_best_afew.onnx"
+    onnx.save(_tiny_hsemotion(), str(path))
+    cfg = load_config(None, EstimatorConfig, [f"face_backbone={str(path)!r}"])
+    # the default fusion model was trained on the fer backbone's tokens: refused, by name
+    with pytest.raises(ValueError, match="face backbone is FerMiniXception, expected HSEmotionBackbone"):
+        start_batch(Estimator, cfg, InProcNetwork("t"))

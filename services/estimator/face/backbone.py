@@ -69,7 +69,7 @@ class FaceBackbone(ABC):
         if crop.shape != expected or crop.dtype != np.uint8:
             raise ValueError(f"face crop must be {expected} uint8 ({self.color}), got {crop.shape} {crop.dtype}")
         embedding, scores = self._session.run(self._outputs, {self._input: self.preprocess(crop)})
-        probs = scores[0].astype(np.float64)
+        probs = scores[0, : len(self.labels)].astype(np.float64)  # an _mtl model appends valence and arousal
         if self._logits:
             probs = np.exp(probs - probs.max())
             probs /= probs.sum()
@@ -111,7 +111,8 @@ def _read_fer_manifest(onnx_path: Path) -> dict:
 
 class HSEmotionBackbone(FaceBackbone):
     """An EmotiEffLib HSEmotion classifier (e.g. enet_b0_8_best_afew.onnx). The embedding output is added by
-    graph surgery at load time when the file lacks it."""
+    graph surgery at load time when the file lacks it. A multi-task model (enet_b0_8_va_mtl) gives 8 emotion
+    logits then valence and arousal: the emotions are its first 8 outputs."""
 
     color = "rgb"
     labels = HSEMOTION_LABELS
@@ -125,6 +126,12 @@ class HSEmotionBackbone(FaceBackbone):
             )
         model = add_embedding_output(onnx.load(str(onnx_path)))
         logits = next(o.name for o in model.graph.output if o.name != EMBEDDING_OUTPUT)
+        width = _output_width(model, logits)
+        if width is not None and width not in (len(self.labels), len(self.labels) + 2):
+            raise ValueError(
+                f"{onnx_path}: {width} outputs; an HSEmotion model gives {len(self.labels)} emotion logits "
+                f"({', '.join(self.labels)}), or those then valence and arousal"
+            )
         self.input_size = input_size or _static_size(model) or 224
         super().__init__(cpu_session(model.SerializeToString()), logits, probs_are_logits=True)
         # one dry run learns the embedding width and proves the graph runs before the first real frame
@@ -134,6 +141,12 @@ class HSEmotionBackbone(FaceBackbone):
         """RGB /255, ImageNet mean/std, NCHW."""
         x = (crop.astype(np.float32) * np.float32(1.0 / 255.0) - IMAGENET_MEAN) / IMAGENET_STD
         return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+
+
+def _output_width(model: onnx.ModelProto, name: str) -> int | None:
+    output = next(o for o in model.graph.output if o.name == name)
+    dims = output.type.tensor_type.shape.dim
+    return int(dims[-1].dim_value) if dims and dims[-1].dim_value else None
 
 
 def _static_size(model: onnx.ModelProto) -> int | None:
