@@ -39,7 +39,7 @@ SPACING = "2"
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
-    """28 s of a simulated group-C session (an adverse spell from 6 s: an assist episode by about 23 s) recorded to MCAP."""
+    """28 s of a simulated group-C session (an adverse spell from 6 s: an assist by about 23 s), recorded."""
     directory = tmp_path_factory.mktemp("rec")
     net = InProcNetwork("ann")
     recorder = [f"directory={str(directory)!r}", "name='session'", NOT_RECORDED]
