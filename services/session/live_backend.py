@@ -89,8 +89,8 @@ class LiveBackend:
         if not files:
             self.say(f"  no recordings in {self.recordings}: is the recorder running? no annotations for task {task}")
             return []
-        subprocess.run([sys.executable, "-m", "services.cli", "annotate", *map(str, files), "--out", str(out)],
-                       check=False)  # fmt: skip
+        command = ["annotate", *map(str, files), "--out", str(out), "--task", str(task)]  # this task's moments only
+        subprocess.run([sys.executable, "-m", "services.cli", *command], check=False)
         path = out / "annotations.csv"
         if not path.exists():
             return []

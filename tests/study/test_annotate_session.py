@@ -156,3 +156,16 @@ def test_asa_annotate_list_prints_the_flags_and_saves_the_review(tmp_path, capsy
     printed = capsys.readouterr().out
     assert "Something went wrong in the task (dropped test_tube_2)" in printed and "1 flagged moments" in printed
     assert (out / "annotate-r-000.json").exists()
+
+
+def test_asa_annotate_task_reviews_only_that_tasks_moments(tmp_path, capsys):
+    import msgspec
+
+    first = [task(0.0, "start"), task(7.0, "error", detail="dropped test_tube_2"), task(30.0, "end")]
+    second = [msgspec.structs.replace(m, task=3, t_ns=m.t_ns + 60 * S) for m in first]
+    rec = _recording(tmp_path, [*first, *second])
+    assert main(["annotate", rec, "--out", str(tmp_path / "all"), "--list"]) == 0
+    assert "2 flagged moments" in capsys.readouterr().out
+    assert main(["annotate", rec, "--out", str(tmp_path / "t3"), "--list", "--task", "3"]) == 0
+    printed = capsys.readouterr().out
+    assert "1 flagged moments" in printed and "task 3 trial 1" in printed and "task 2" not in printed

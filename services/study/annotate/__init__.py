@@ -42,11 +42,22 @@ def find_flags(recording: Recording, rules: FlagRules) -> list[Flag]:
 
 
 def load_review(
-    paths: Sequence[Path], out: Path, rules: FlagRules, window: ClipWindow, restart: bool = False
+    paths: Sequence[Path],
+    out: Path,
+    rules: FlagRules,
+    window: ClipWindow,
+    restart: bool = False,
+    tasks: Sequence[int] | None = None,
 ) -> tuple[Review, Clips]:
-    """Opens (or resumes) the review of a recording and cuts the clips around its flags."""
+    """Opens (or resumes) the review of a recording and cuts the clips around its flags; with `tasks`, only the
+    moments of those tasks' trials (a session reviews each task after it, on the recording so far)."""
     recording = open_recording(paths)
-    review = open_review(out, recording.paths, lambda: find_flags(recording, rules), restart)
+
+    def flags() -> list[Flag]:
+        found = find_flags(recording, rules)
+        return found if tasks is None else [f for f in found if f.trial.task in tasks]
+
+    review = open_review(out, recording.paths, flags, restart)
     frames = face_frames(recording.paths, [window.bounds_ns(f) for f in review.flags])
     return review, build_clips(review.flags, recording.messages, frames, window)
 

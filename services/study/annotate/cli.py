@@ -32,6 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=0, help="port of the review page (default: a free one)")
     parser.add_argument("--no-browser", action="store_true", help="print the page's address, do not open it")
     parser.add_argument("--restart", action="store_true", help="discard this recording's saved review, begin again")
+    parser.add_argument("--task", type=int, action="append", default=None, metavar="N",
+                        help="review only the moments of task N's trials (repeatable; default every task)")  # fmt: skip
     parser.add_argument("--list", action="store_true", help="print the flagged moments and exit (no page)")
 
 
@@ -41,7 +43,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         rules = FlagRules(min_spacing_s=args.min_spacing, hr_jump_bpm=args.hr_jump)
         window = ClipWindow(before_s=args.before, after_s=args.after)
-        review, clips = load_review(args.recordings, args.out, rules, window, restart=args.restart)
+        review, clips = load_review(
+            args.recordings, args.out, rules, window, restart=args.restart, tasks=getattr(args, "task", None)
+        )
     except (RecordingError, SessionError, DatasetError, ValueError) as exc:
         print(f"asa annotate: {exc}", file=sys.stderr)
         return 2
