@@ -45,11 +45,12 @@ def rerun_estimates(recordings: list[Path], model: Path | None, operator: str) -
     network.session().subscribe(keys.affect(site, "*"), AffectEstimate, lambda k, m: out.append(m), capacity=1 << 16)
     # the samples, the sensors' status, and the operator's baseline (a session normalised live is rerun
     # normalised too)
-    messages = select(read_recording(recordings), ["raw/**", "sensor/**", "study/baseline/**"], [], None)
+    messages = select(read_recording(recordings), ["raw/**", "sensor/**", "study/baseline/**"], ["raw/rgbd/**"], None)
     last = 0
-    for _key, rec in messages:
+    for key, rec in messages:  # streamed: virtual time runs up to each message before the next is read
+        network.run_until(max(network.clock.now_ns(), rec.log_time_ns - 1))
         last = max(last, rec.log_time_ns)
-        schedule_batch(network, [(_key, rec)])
+        schedule_batch(network, [(key, rec)])
     network.run_until(last + 1_000_000_000)
     svc.close()
     return out
