@@ -4,6 +4,7 @@ fast as possible, event time preserved: every message keeps its t_ns), so any se
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -104,8 +105,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from common.bus import open_zenoh
 
-    if args.speed is not None and args.speed <= 0:
-        print(f"asa replay: --speed must be > 0, got {args.speed}", file=sys.stderr)
+    if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0):
+        print(f"asa replay: --speed must be a finite number > 0, got {args.speed}", file=sys.stderr)
         return 2
     problem = recordings_problem(list(args.files))
     if problem:

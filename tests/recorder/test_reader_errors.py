@@ -44,3 +44,9 @@ def test_every_reading_command_refuses_a_file_that_is_not_a_recording(command, n
     err = capsys.readouterr().err
     assert f"{path}: not an MCAP recording" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("speed", ["0", "-2", "nan", "inf"])
+def test_replay_refuses_a_speed_that_is_not_a_finite_positive_number(speed, tmp_path, capsys):
+    assert asa(["replay", str(tmp_path / "any.mcap"), "--speed", speed]) == 2
+    assert "--speed must be a finite number > 0" in capsys.readouterr().err

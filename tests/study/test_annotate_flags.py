@@ -179,3 +179,11 @@ def test_participant_and_group_missing_from_the_task_events_come_from_the_record
 def test_bad_rules_are_refused():
     with pytest.raises(ValueError, match="min_spacing_s"):
         FlagRules(min_spacing_s=-1.0)
+
+
+def test_candidates_at_one_time_are_one_moment_even_with_no_spacing():
+    msgs = [task(0.0, "start"), task(10.0, "error", detail="dropped it"), *estimates(5.0, 10.0, "neutral"),
+            *estimates(10.0, 20.0, "adverse"), task(30.0, "end")]  # fmt: skip
+    flags = flag_moments(msgs, NO_SPACING)
+    times = [f.t_ns for f in flags]
+    assert len(times) == len(set(times))

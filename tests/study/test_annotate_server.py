@@ -112,6 +112,7 @@ def test_posts_from_another_origin_or_malformed_are_refused_and_nothing_is_saved
     assert code == 400 and "'Sad' is not one of" in reply["error"]
     assert _post(url, {"index": 7, "state": "sad"})[0] == 400
     assert _post(url, b"{not json")[0] == 400
+    assert _post(url, {"index": True, "state": "sad"})[0] == 400  # a JSON true is no flag number
     assert server.review.answers == {}
     assert (tmp_path / "study" / "annotations.csv").read_text().splitlines()[1:] == []
 

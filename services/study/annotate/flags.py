@@ -209,7 +209,8 @@ def _assist_moments(messages: list[Message]) -> Iterable[Reason]:
 def _spaced(trial: Trial, candidates: list[Reason], spacing_ns: int) -> list[Flag]:
     groups: list[tuple[int, list[Reason]]] = []
     for reason in candidates:
-        if groups and reason.t_ns - groups[-1][0] < spacing_ns:
+        # within the spacing of the flag before, or at its very time (spacing 0): one moment, one answer
+        if groups and (reason.t_ns - groups[-1][0] < spacing_ns or reason.t_ns == groups[-1][0]):
             if all(r.kind != reason.kind for r in groups[-1][1]):
                 groups[-1][1].append(reason)
             continue

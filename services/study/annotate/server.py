@@ -75,7 +75,7 @@ class _Handler(LocalPageHandler):
                 self.server.finished.set()
                 return
             index, state = body.get("index"), body.get("state")
-            if not isinstance(index, int) or not isinstance(state, str):
+            if type(index) is not int or not isinstance(state, str):  # (a JSON true is a bool, not a flag)
                 raise SessionError("an answer is {'index': <flag number>, 'state': <state name>}")
             self.server.answer(index, state)
         except (ValueError, AttributeError) as exc:

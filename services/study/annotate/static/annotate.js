@@ -174,6 +174,7 @@ async function finish() {
 
 document.addEventListener("keydown", (ev) => {
   if (ev.ctrlKey || ev.metaKey || ev.altKey || window.annotate.view !== "review") return;
+  if (ev.repeat) { ev.preventDefault(); return; } // a held key answers one moment, not every next one
   const k = ev.key;
   if (/^[1-7]$/.test(k)) answer(state.review.states[Number(k) - 1].name);
   else if (k === "ArrowRight" || k === "s" || k === "S") open(state.index + 1);
