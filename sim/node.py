@@ -45,6 +45,7 @@ class SimConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_fields=
     camera_hz: float = 15.0
     face_hz: float = 10.0
     arm_state_hz: float = 100.0
+    ppg_rate_hz: float = 55.0  # the Verity's PPG: 55 Hz, or 135 Hz (the sensor hub's polar config must agree)
     frames: str = "compressed"  # compressed | raw
     scripted_states: list[ScriptedState] = msgspec.field(default_factory=list)
     faults: list[Fault] = msgspec.field(default_factory=list)
@@ -56,6 +57,7 @@ def session_plan(cfg: SimConfig, site: str) -> SessionPlan:
         site=site, participant=cfg.participant, group=cfg.group, seed=cfg.seed, tasks=tuple(cfg.tasks),
         trials_per_task=cfg.trials_per_task, rest_s=cfg.rest_s, signal_hz=cfg.signal_hz, camera_hz=cfg.camera_hz,
         face_hz=cfg.face_hz, arm_state_hz=cfg.arm_state_hz, frames=cfg.frames, lead_in_s=cfg.lead_in_s,
+        ppg_rate_hz=cfg.ppg_rate_hz,
         traits=dict(cfg.traits),
         scripted_states=[(s.from_s, s.to_s, s.state) for s in cfg.scripted_states],
         faults=[(f.from_s, f.to_s, f.device, f.fault) for f in cfg.faults],

@@ -47,6 +47,16 @@ ALIGN_GAP_RAD = 0.1  # a master this far from its slave (any joint) is brought t
 MASTER_IDLE_S = 0.3  # no master target for this long: the assist is over, the master returns to teach mode
 
 
+PPG_RATES_HZ = (55.0, 135.0)
+# the faults the simulator injects, by device
+FAULTS: dict[str, tuple[str, ...]] = {
+    "polar-left": ("disconnect", "flatline", "clipping", "dropout"),
+    "polar-right": ("disconnect", "flatline", "clipping", "dropout"),
+    "radar": ("silent",),
+    "face": ("lost",),
+}
+
+
 @dataclass
 class SessionPlan:
     """Who, which group, which trials, and the rates of everything the simulator emits (a rate of 0 switches
@@ -78,6 +88,18 @@ class SessionPlan:
             raise ValueError(f"group must be one of {GROUPS}, got {self.group!r}")
         if not self.tasks or any(t not in (1, 2, 3) for t in self.tasks):
             raise ValueError(f"tasks must be a non-empty list of 1, 2, 3, got {self.tasks}")
+        if self.trials_per_task < 1:
+            raise ValueError(f"trials_per_task must be >= 1, got {self.trials_per_task}")
+        if self.ppg_rate_hz not in PPG_RATES_HZ:
+            raise ValueError(
+                f"ppg_rate_hz must be one of {PPG_RATES_HZ} (a Verity's PPG rates), got {self.ppg_rate_hz}"
+            )
+        for start, stop, device, fault in self.faults:
+            if fault not in FAULTS.get(device, ()):
+                devices = "; ".join(f"{d}: {', '.join(f)}" for d, f in FAULTS.items())
+                raise ValueError(f"fault {fault!r} on {device!r} is not one the simulator injects ({devices})")
+            if not start < stop:
+                raise ValueError(f"fault {fault!r} on {device!r}: from_s {start} must be before to_s {stop}")
 
 
 class SimSession:
@@ -432,7 +454,7 @@ class SimSession:
             out += self._signals(t_ns)
         if self._due("hr", 1.0, t_ns) and self.drive is not None:
             for side in SIDES:
-                if self._fault(f"polar-{side}") is None:
+                if self._fault(f"polar-{side}") != "disconnect":  # a PPG fault is no link fault: HR goes on
                     note = self.polar[side].heart_rate(t_ns, self.drive.hr_bpm, self._beats[side])
                     out.append((keys.sim_ble(site, self.polar[side].device_id, "notify"), note))
                 self._beats[side] = self._beats[side][-1:]

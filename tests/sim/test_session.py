@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 
 from common.images import decode_face_frame, decode_rgbd
 from common.messages import ArmState, BleNotification, FaceFrame, JointCommand, RgbdFrame, SerialBytes, TaskEvent
@@ -316,3 +317,28 @@ def test_a_stage_lost_to_a_drop_is_an_error_to_the_operator_not_a_success():
     assert s.affect._arousal["error"] > 0.0 and s.affect._arousal["success"] == 0.0
     s._records([TaskRecord(2.0, "progress", 1 / 6, subgoal="grasp red_block", pair="left", detail="achieved")])
     assert s.affect._arousal["success"] > 0.0
+
+
+def test_a_plan_with_an_unknown_fault_or_no_trials_is_refused_by_name():
+    with pytest.raises(ValueError, match="'disconect' on 'polar-left' is not one"):
+        SessionPlan(site="t", faults=[(1.0, 2.0, "polar-left", "disconect")])
+    with pytest.raises(ValueError, match="'disconnect' on 'polar_left' is not one"):
+        SessionPlan(site="t", faults=[(1.0, 2.0, "polar_left", "disconnect")])
+    with pytest.raises(ValueError, match="trials_per_task must be >= 1"):
+        SessionPlan(site="t", trials_per_task=0)
+    with pytest.raises(ValueError, match="ppg_rate_hz must be one of"):
+        SessionPlan(site="t", ppg_rate_hz=100.0)
+
+
+def test_the_ppg_runs_at_the_135_hz_option_and_hr_goes_on_through_a_ppg_fault():
+    plan = SessionPlan(site="t", tasks=(1,), trials_per_task=1, ppg_rate_hz=135.0,
+                       faults=[(1.0, 4.0, "polar-left", "clipping")])  # fmt: skip
+    _, out = _run(plan, 5.0, relay=False)
+    decoder = PmdStreamDecoder(OffsetEstimator())
+    decoder.configure(StreamKind.PPG, factor=1.0, sample_rate_hz=135.0)
+    notes = [m for _, m in out if isinstance(m, BleNotification) and m.device_id == "sim-polar-left"]
+    ppg = [decoder.decode(m.data, m.t_ns) for m in notes if m.characteristic == PMD_DATA_UUID and m.data[0] == 1]
+    t = np.concatenate([b.host_timestamps_ns for b in ppg])
+    assert np.median(np.diff(t)) == pytest.approx(NS_PER_S / 135.0, rel=0.01)
+    hr = [m.t_ns for m in notes if m.characteristic != PMD_DATA_UUID]
+    assert len([t for t in hr if T0 + 1.5 * NS_PER_S < t < T0 + 3.9 * NS_PER_S]) >= 2  # during the fault too
