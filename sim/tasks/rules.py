@@ -6,7 +6,7 @@ Stage satisfaction (progress): grasp = the item is held or placed; lift = held w
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 
 import numpy as np
 
@@ -16,26 +16,33 @@ from sim.tasks.records import Subgoal
 from sim.world import Pair
 
 
-def slot_under(
-    item: TaskObject, goals: Iterable[GoalSpec], objects: Mapping[str, TaskObject], margin_m: float
-) -> tuple[GoalSpec, Slot] | None:
-    """The goal slot a released item is over (within the goal's tolerances), nearest first, or None."""
-    best: tuple[float, GoalSpec, Slot] | None = None
+def _slots_around(
+    item: TaskObject, goals: Iterable[GoalSpec], objects: Mapping[str, TaskObject]
+) -> Iterator[tuple[float, GoalSpec, Slot]]:
+    """Every goal slot but the item's own, with its horizontal distance from the item."""
     for goal in goals:
         host = objects[goal.host]
         if host is item:
             continue
         for slot in host.slots(goal.name):
-            d = float(np.hypot(item.base[0] - slot.xy[0], item.base[1] - slot.xy[1]))
-            if d > goal.tolerance_xy_m:
-                continue
-            if slot.at_point:
-                centre_z = item.base[2] + item.height / 2.0
-                fits = abs(centre_z - slot.entry_z) <= goal.max_release_height_m
-            else:
-                fits = slot.support_z - margin_m <= item.base[2] <= slot.entry_z + goal.max_release_height_m
-            if fits and (best is None or d < best[0]):
-                best = (d, goal, slot)
+            yield float(np.hypot(item.base[0] - slot.xy[0], item.base[1] - slot.xy[1])), goal, slot
+
+
+def slot_under(
+    item: TaskObject, goals: Iterable[GoalSpec], objects: Mapping[str, TaskObject], margin_m: float
+) -> tuple[GoalSpec, Slot] | None:
+    """The goal slot a released item is over (within the goal's tolerances), nearest first, or None."""
+    best: tuple[float, GoalSpec, Slot] | None = None
+    for d, goal, slot in _slots_around(item, goals, objects):
+        if d > goal.tolerance_xy_m:
+            continue
+        if slot.at_point:
+            centre_z = item.base[2] + item.height / 2.0
+            fits = abs(centre_z - slot.entry_z) <= goal.max_release_height_m
+        else:
+            fits = slot.support_z - margin_m <= item.base[2] <= slot.entry_z + goal.max_release_height_m
+        if fits and (best is None or d < best[0]):
+            best = (d, goal, slot)
     return None if best is None else (best[1], best[2])
 
 
@@ -45,16 +52,8 @@ def slot_missed(
     """The goal a released item missed: the nearest slot it is not over, but within `factor` × the goal's
     tolerance of (released at the cup or the rack, off its slot), with its distance; None when it is nowhere
     near one (a drop)."""
-    best: tuple[float, GoalSpec] | None = None
-    for goal in goals:
-        host = objects[goal.host]
-        if host is item:
-            continue
-        for slot in host.slots(goal.name):
-            d = float(np.hypot(item.base[0] - slot.xy[0], item.base[1] - slot.xy[1]))
-            if d <= factor * goal.tolerance_xy_m and (best is None or d < best[0]):
-                best = (d, goal)
-    return None if best is None else (best[1], best[0])
+    near = [(d, goal) for d, goal, _ in _slots_around(item, goals, objects) if d <= factor * goal.tolerance_xy_m]
+    return None if not near else min(near, key=lambda n: n[0])[::-1]
 
 
 def refusal(

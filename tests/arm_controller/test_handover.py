@@ -236,30 +236,24 @@ def test_the_end_of_the_trial_ends_the_episode(kind):
     rig.run_until_mode("left", "manual", timeout_s=3.0)
 
 
-def test_the_coordinator_can_abort_its_episode():
+def _coordinator_ends(state: str, reason: str) -> tuple[ArmRig, AssistEvent]:
+    """A running episode e1 on the left pair that the coordinator then ends as `state`; the arm's last event."""
     rig = ArmRig()
     rig.start_manual()
     rig.request("left", "e1")
     rig.run(0.3)
-    abort = AssistEvent(
-        t_ns=rig.now_ns, episode_id="e1", pair="left", state="aborted", reason="ran too long", source="coordinator"
-    )
-    rig.probe.publish(keys.assist_episode("sim", "left"), abort)
-    aborted = rig.run_until_event("e1", "aborted", timeout_s=0.1)
+    ev = AssistEvent(t_ns=rig.now_ns, episode_id="e1", pair="left", state=state, reason=reason, source="coordinator")
+    rig.probe.publish(keys.assist_episode("sim", "left"), ev)
+    return rig, rig.run_until_event("e1", "aborted", timeout_s=0.1)
+
+
+def test_the_coordinator_can_abort_its_episode():
+    _, aborted = _coordinator_ends("aborted", "ran too long")
     assert aborted.reason == "coordinator_abort: ran too long"
 
 
 def test_an_episode_the_coordinator_completes_ends_the_trajectory_and_the_pair_returns_to_manual():
-    rig = ArmRig()
-    rig.start_manual()
-    rig.request("left", "e1")
-    rig.run(0.3)
-    done = AssistEvent(
-        t_ns=rig.now_ns, episode_id="e1", pair="left", state="completed", reason="sub-goal 'pick' achieved",
-        source="coordinator",
-    )  # fmt: skip
-    rig.probe.publish(keys.assist_episode("sim", "left"), done)
-    ended = rig.run_until_event("e1", "aborted", timeout_s=0.1)
+    rig, ended = _coordinator_ends("completed", "sub-goal 'pick' achieved")
     assert ended.reason == "coordinator_completed: sub-goal 'pick' achieved"
     rig.run_until_mode("left", "manual", timeout_s=3.0)
     rig.request("left", "e2")  # the pair is free again, as the coordinator told the operator

@@ -139,10 +139,16 @@ def test_a_polar_reported_unavailable_masks_its_side_and_the_estimate_keeps_flow
     assert latest.availability.physio  # the right side's PPG still gives the physiology token
 
 
-def test_the_model_is_reloaded_when_its_file_is_replaced(tmp_path):
+def _model_copy(tmp_path):
+    """The default model and its manifest, copied where a test may replace them."""
     model = tmp_path / "fusion.onnx"
     shutil.copy(MODEL, model)
     shutil.copy(MODEL.with_suffix(".json"), model.with_suffix(".json"))
+    return model
+
+
+def test_the_model_is_reloaded_when_its_file_is_replaced(tmp_path):
+    model = _model_copy(tmp_path)
     rig = Rig(model_path=model)
     rig.run(1.0)
     model.touch()
@@ -160,9 +166,7 @@ def test_an_export_that_lands_the_model_before_its_manifest_is_reloaded_once_bot
 
     import onnx
 
-    model = tmp_path / "fusion.onnx"
-    shutil.copy(MODEL, model)
-    shutil.copy(MODEL.with_suffix(".json"), model.with_suffix(".json"))
+    model = _model_copy(tmp_path)
     rig = Rig(model_path=model)
     rig.run(1.0)
     old_id = rig.svc.service.fusion.model_id

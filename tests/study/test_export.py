@@ -49,15 +49,7 @@ def test_trials_annotations_and_predictions_come_out_of_the_messages():
 
 
 def test_export_study_writes_the_layout_from_a_recording(tmp_path):
-    writer = RecordingWriter(tmp_path / "rec", "r", {})
-    for i, msg in enumerate(_messages()):
-        writer.write(keys.task_events("s"), msg, log_time_ns=T0 + i)
-    writer.close()
-    out = tmp_path / "study"
-    argv = [sys.executable, "-m", "services.cli", "export-study", str(writer.paths[0]), "--out", str(out)]
-    result = subprocess.run(argv, capture_output=True, text=True, timeout=60)
-    assert result.returncode == 0, result.stderr
-    ds = load_dataset(out)
+    ds = load_dataset(_export(tmp_path, _messages(), "rec"))
     assert len(ds.predictions.t_s) == 2 and len(ds.annotations.t_s) == 1 and list(ds.participants.group) == ["C"]
 
 
