@@ -6,7 +6,7 @@ computed has mask False and value 0.0.
 
   hr_mean_bpm         60 000 / MeanNN of the accepted RR (≥ 3) whose both beats lie in the window
   rmssd_ms, sdnn_ms   NeuroKit conventions; RMSSD and pNN50 need ≥ 2 successive differences of adjacent
-  pnn50               accepted RR; pNN50 in % (NeuroKit divides by the number of RR)
+  pnn50               accepted RR; pNN50 in %, over len(d) + 1 as NeuroKit (the number of RR of one unbroken chain)
   ppg_std             std of the cleaned (band-passed) waveform, in input units (raw counts for the Verity)
   ppg_skew            skewness and excess kurtosis of the cleaned waveform (masked when it is flat)
   ppg_kurtosis
