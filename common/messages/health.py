@@ -24,3 +24,5 @@ class Health(Message, frozen=True, kw_only=True):
     decode_errors: dict[str, int] = msgspec.field(default_factory=dict)
     extra: dict[str, float] = msgspec.field(default_factory=dict)
     status: str = "ok"
+    config_sha256: str = ""  # of the service's effective config (file + overrides), so a recording names it
+    info: dict[str, str] = msgspec.field(default_factory=dict)  # e.g. the estimator's model_id

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import resource
 import socket
 from collections import deque
+
+import msgspec
 
 from common import keys
 from common.messages import Health
@@ -63,6 +66,7 @@ class HealthReporter:
         self._last_cpu = cpu_seconds()
         self._last = ctx.bus.stats.snapshot()
         self._host = socket.gethostname()
+        self._config_sha = hashlib.sha256(msgspec.json.encode(service.config)).hexdigest()[:16]
         self.last: Health | None = None
         ctx.every(period_s, self.report)
 
@@ -96,6 +100,8 @@ class HealthReporter:
             decode_errors=stats["decode_errors"],
             extra=extra,
             status=self._service.health_status(),
+            config_sha256=self._config_sha,
+            info=dict(self._service.health_info()),
         )
         self._pub.put(msg)
         self.last = msg

@@ -104,5 +104,9 @@ class Service(ABC):
         """Service-specific figures for the health message (queue depths, stage timings, counts)."""
         return {}
 
+    def health_info(self) -> dict[str, str]:
+        """Service-specific facts for the health message that are not numbers (the model being served)."""
+        return {}
+
     def health_status(self) -> str:
         return "ok"

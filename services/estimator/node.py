@@ -233,6 +233,9 @@ class Estimator(Service):
         self.reloads += 1
         self.ctx.log.info("reloaded fusion model %s", self.fusion.model_id)
 
+    def health_info(self) -> dict[str, str]:
+        return {"model_id": self.core.fusion.model_id, "model_path": str(self.model_path)}
+
     def health_extra(self) -> dict[str, float]:
         return {
             "estimates": float(self.estimates),

@@ -1,4 +1,9 @@
-"""The recorder: every message under `asa/<site>/**` into MCAP files that open in Foxglove and replay."""
+"""The recorder: every message under `asa/<site>/**` into MCAP files that open in Foxglove and replay.
+
+Metadata records in each file: `asa.session` (site, participant, group, start, the hashes of the config files
+beside the recorder, the default model); `asa.service:<name>` for each service seen running (host, pid, the
+hash of its effective config, the model it serves), from its health reports; `asa.trial:<task>:<trial>` for
+each trial started. A file opened by rotation carries the latest service records and the running trial's."""
 
 from __future__ import annotations
 
@@ -14,7 +19,7 @@ from common.bus import Mode, RawMessage
 from common.bus.keyexpr import intersects
 from common.codec import DecodeError, decode_any
 from common.config import ServiceConfig
-from common.messages import TaskEvent
+from common.messages import Health, TaskEvent
 from common.runtime import Service, ServiceContext
 from services.recorder.writer import RecordingWriter
 
@@ -79,6 +84,7 @@ class Recorder(Service):
         self.exclude = [f"{root}/{e}" for e in cfg.exclude]
         self.undecodable = 0
         self.excluded = 0
+        self._services: dict[str, dict[str, str]] = {}
         ctx.subscribe(keys.everything(ctx.site), None, self.on_raw, mode=Mode.FIFO, capacity=cfg.capacity)
         ctx.every(cfg.flush_s, lambda _t: self.writer.flush())
 
@@ -96,7 +102,17 @@ class Recorder(Service):
         self.writer.write(raw.key, msg, raw.t_recv_ns)
         if isinstance(msg, TaskEvent) and msg.kind == "start":
             trial = {"participant": msg.participant, "group": msg.group, "task": str(msg.task), "trial": str(msg.trial)}
-            self.writer.add_metadata("asa.trial", {**trial, "t_ns": str(msg.t_ns)})
+            # one record per trial (read_metadata keeps a name's last), and the running one in every rotated file
+            self.writer.add_metadata(f"asa.trial:{msg.task}:{msg.trial}", {**trial, "t_ns": str(msg.t_ns)}, keep=True)
+        elif isinstance(msg, Health):
+            self._service_seen(msg)
+
+    def _service_seen(self, h: Health) -> None:
+        """A record of each service as it runs: its host, pid, effective config's hash and facts (the model)."""
+        record = {"host": h.host, "pid": str(h.pid), "config_sha256": h.config_sha256, **h.info}
+        if self._services.get(h.service) != record:
+            self._services[h.service] = record
+            self.writer.add_metadata(f"asa.service:{h.service}", record, keep=True)
 
     def stop(self) -> None:
         self.writer.close()

@@ -62,6 +62,7 @@ class RecordingWriter:
         self.paths: list[Path] = []
         self._file: _File | None = None
         self.total_messages = 0
+        self._sticky: dict[str, dict[str, str]] = {}  # records every file of the session carries (see `keep`)
 
     @property
     def current_path(self) -> Path | None:
@@ -81,6 +82,8 @@ class RecordingWriter:
         writer = Writer(stream, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
         writer.start(profile="", library="asa-recorder")
         writer.add_metadata("asa.session", self.metadata)
+        for name, data in self._sticky.items():  # a rotated file still says what runs and which trial is on
+            writer.add_metadata(name, data)
         self.paths.append(path)
         log.info("recording to %s", path)
         return _File(path, stream, writer, t_ns)
@@ -112,7 +115,11 @@ class RecordingWriter:
         f.messages += 1
         self.total_messages += 1
 
-    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+    def add_metadata(self, name: str, data: dict[str, str], *, keep: bool = False) -> None:
+        """A metadata record in the current file; with `keep`, also in every file opened after it (the latest
+        `data` under each name)."""
+        if keep:
+            self._sticky[name] = dict(data)
         if self._file is not None:
             self._file.writer.add_metadata(name, data)
 

@@ -242,3 +242,35 @@ def test_a_recorder_restarted_under_the_same_name_goes_on_after_the_files_it_lef
     again.close()
     assert [p.name for p in again.paths] == ["p01-001.mcap"]
     assert [(r.key, r.message) for r in read_recording(first.paths[0])] == sent  # untouched
+
+
+def test_every_recorded_file_names_the_running_services_configs_model_and_trial(tmp_path):
+    from sim.stack import start_stack
+
+    net = InProcNetwork("rec")
+    recorder = [f"directory={str(tmp_path)!r}", "name='s'", "max_bytes=200000", "exclude=['sim/**', 'raw/rgbd/**']"]
+    sim = ["tasks=[1]", "trials_per_task=1", "camera_hz=2.0", "face_hz=2.0"]
+    stack = start_stack(net, overrides={"sim": sim, "recorder": recorder}, with_recorder=True)
+    try:
+        net.run_for(12.0)
+    finally:
+        stack.close()
+    files = sorted(tmp_path.glob("s-*.mcap"))
+    assert len(files) >= 3  # rotated by size
+    estimator_cfg = stack.services["estimator"].service.config
+    metas = [read_metadata(path) for path in files]
+    first = next(i for i, m in enumerate(metas) if "asa.service:estimator" in m)  # its first health report
+    assert first < len(files) - 1
+    for meta in metas[first:]:  # that file and every one rotated after it
+        assert meta["asa.trial:1:1"]["task"] == "1"
+        est = meta["asa.service:estimator"]
+        assert est["model_id"].startswith("fusion-") and est["config_sha256"] == _sha(estimator_cfg)
+        assert {"asa.service:sim", "asa.service:arm_controller", "asa.service:coordinator"} <= set(meta)
+
+
+def _sha(cfg) -> str:
+    import hashlib
+
+    import msgspec
+
+    return hashlib.sha256(msgspec.json.encode(cfg)).hexdigest()[:16]
