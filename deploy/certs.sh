@@ -20,8 +20,8 @@ for arg in "$@"; do
   esac
 done
 command -v openssl >/dev/null || { echo "certs.sh: openssl not found on PATH" >&2; exit 1; }
+umask 077  # private keys readable by their owner only, and the directory holding them (created below) too
 mkdir -p "$out"
-umask 077  # private keys readable by their owner only
 
 new_key() { openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$1" 2>/dev/null; }
 

@@ -74,3 +74,31 @@ def test_the_recorder_publishes_nothing_but_its_health(tls_router: TlsRouter):
     assert not _delivered(tls_router, "recorder", keys.ppg(site, "left"))
     assert not _delivered(tls_router, "recorder", keys.affect(site, "P01"))
     assert _delivered(tls_router, "recorder", keys.health(site, "recorder"))
+
+
+@pytest.mark.parametrize(("role", "delivered"), [("operator-station", True), ("coordinator-host", True),
+                                                 ("estimator-box", False), ("perception-box", False)])  # fmt: skip
+def test_only_the_operator_station_and_the_experimenter_stop_or_release_the_arms(tls_router, role, delivered):
+    assert _delivered(tls_router, role, keys.operator_stop(tls_router.site)) is delivered
+
+
+@pytest.mark.parametrize(("role", "answered"), [("perception-box", True), ("estimator-box", False)])
+def test_only_the_perception_box_answers_target_queries(tls_router, role, answered):
+    import time
+
+    from common.messages import TargetQuery, TargetReply
+
+    site = tls_router.site
+    key = keys.target_query(site, "red_block", "left")
+
+    def answer(_k, q):
+        return TargetReply(t_ns=1, object_name=q.object_name, pair=q.pair, ok=True, p_base=[0.3, 0.0, 0.02])
+
+    with tls_router.client(role) as box, tls_router.client("coordinator-host") as coordinator:
+        box.queryable(key, TargetQuery, answer)
+        replies: list = []
+        deadline = time.monotonic() + (10.0 if answered else 3.0)
+        while not replies and time.monotonic() < deadline:  # until the queryable's declaration has propagated
+            replies = coordinator.query(key, TargetQuery(t_ns=1, object_name="red_block", pair="left"),
+                                        TargetReply, timeout_s=0.5)  # fmt: skip
+        assert bool(replies) is answered
