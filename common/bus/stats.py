@@ -47,6 +47,10 @@ class BusStats:
         with self._lock:
             self._own.decode_errors[key] = self._own.decode_errors.get(key, 0) + 1
 
+    def count_invalid(self, key: str) -> None:
+        with self._lock:
+            self._own.invalid[key] = self._own.invalid.get(key, 0) + 1
+
     def count_drop(self, key: str, n: int = 1) -> None:
         with self._lock:
             self._own.drops[key] = self._own.drops.get(key, 0) + n

@@ -150,6 +150,8 @@ class ZenohBus(Bus):
         return sub
 
     def queryable(self, key_expr: str, schema: type[Message] | None, handler: QueryHandler) -> Closeable:
+        check = self._validator()  # queries come from other hosts too
+
         def on_query(query: zenoh.Query) -> None:
             key = str(query.key_expr)
             request = None
@@ -161,6 +163,11 @@ class ZenohBus(Bus):
                     self.stats.count_decode_error(key)
                     decode_log.warning(key, f"refused undecodable query: {exc}")
                     query.reply_err(str(exc).encode())
+                    return
+                if check is not None and (why := check(request)) is not None:
+                    self.stats.count_invalid(key)
+                    decode_log.warning(key, f"{key}: refused invalid {type(request).__name__}: {why}")
+                    query.reply_err(f"invalid query: {why}".encode())
                     return
             try:
                 reply = handler(key, request)
@@ -180,17 +187,24 @@ class ZenohBus(Bus):
             kwargs["payload"] = encode(request)
             kwargs["encoding"] = zenoh.Encoding(encoding_of(type(request)))
         out: list[tuple[str, Message]] = []
+        check = self._validator()  # a reply comes from whoever answers: checked like any input
         for reply in self.session.get(key_expr, **kwargs):
             if reply.ok is None:
-                log.warning("query %s got an error reply: %s", key_expr, reply.err.payload.to_bytes()[:200])
+                log.warning("query %s got an error reply: %r", key_expr, reply.err.payload.to_bytes()[:200])
                 continue
             sample = reply.ok
             key = str(sample.key_expr)
             try:
-                out.append((key, decode(sample.payload.to_bytes(), reply_schema, key, str(sample.encoding))))
+                msg = decode(sample.payload.to_bytes(), reply_schema, key, str(sample.encoding))
             except DecodeError as exc:
                 self.stats.count_decode_error(key)
                 decode_log.warning(key, f"dropped undecodable reply: {exc}")
+                continue
+            if check is not None and (why := check(msg)) is not None:
+                self.stats.count_invalid(key)
+                decode_log.warning(key, f"{key}: dropped invalid {type(msg).__name__} reply: {why}")
+                continue
+            out.append((key, msg))
         return out
 
     def liveliness_token(self, key: str) -> Closeable:
