@@ -101,9 +101,10 @@ def _grown_from(saved: list[dict[str, Any]], paths: Sequence[Path]) -> bool:
         return False
     for r, p in zip(saved, paths, strict=False):
         size = Path(p).stat().st_size
-        if size < r["bytes"] or ("sha256" in r and _digest(Path(p), r["bytes"]) != r["sha256"]):
-            return False
-        if "sha256" not in r and size != r["bytes"]:
+        if "sha256" not in r:  # a review saved before prefixes were hashed: the same size only
+            if size != r["bytes"]:
+                return False
+        elif size < r["bytes"] or _digest(Path(p), r["bytes"]) != r["sha256"]:
             return False
     return True
 
@@ -114,13 +115,13 @@ def open_review(
     """The saved review of these recording files in `out`, or (none yet, or `restart`) a new one with the
     flags `find_flags` returns."""
     out = Path(out)
-    identity = recording_identity(paths)
-    path = state_path(out, identity[0]["name"])
+    path = state_path(out, Path(paths[0]).name)
     if path.exists() and not restart:
         review = _load(out, path)
-        if not _grown_from(review.recording, paths):
+        if not _grown_from(review.recording, paths):  # reads each saved file's prefix once, nothing more
+            now = [{"name": Path(p).name, "bytes": Path(p).stat().st_size} for p in paths]
             raise SessionError(
-                f"{path} is the review of {_names(review.recording)}, not of {_names(identity)} as they are now; "
+                f"{path} is the review of {_names(review.recording)}, not of {_names(now)} as they are now; "
                 "pass --restart to begin this recording's review again"
             )
         review.save()  # the answers back in annotations.csv, whatever has happened to it since
@@ -132,7 +133,7 @@ def open_review(
         except SessionError:
             pass  # an unreadable state file has no rows to take back
     out.mkdir(parents=True, exist_ok=True)
-    review = Review(out, identity, find_flags())
+    review = Review(out, recording_identity(paths), find_flags())
     review.save(also_replace=earlier)
     return review
 
