@@ -114,6 +114,10 @@ class ArmController(Service):
                 self.ctx.log.warning("could not return the %s master to teach: %s", drv.config.arm_id, exc)
             finally:
                 drv.disconnect()
+        # The loop has ended, so no handler runs again. Let the planners' Ruckig instances go now. A closing
+        # Zenoh session may still hold this service's handler closures for a moment, and then the collection
+        # at exit would miss them, and nanobind reports them leaked (seen under load).
+        self.core = None  # type: ignore[assignment]
 
     def _on_request(self, key: str, msg: AssistRequest) -> None:
         key_pair = next((p for p in self.core.pairs if key == keys.assist_request(self.ctx.site, p)), key)
