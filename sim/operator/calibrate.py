@@ -26,25 +26,29 @@ Result with the defaults in operator.toml, `python -m sim.operator.calibrate --w
 --seed S` (about a minute on 2 cores):
 
     seed  productive  neutral  adverse   adverse T1 / T2 / T3   trial s T1 / T2 / T3
-    1     57.8        30.1     12.1      7.4 / 19.3 / 9.6       93 / 148 / 87
-    2     56.5        29.5     14.0      9.9 / 20.9 / 11.2      76 / 142 / 56
-    3     55.2        30.2     14.6      10.4 / 22.2 / 11.1     81 / 150 / 75
+    1     58.0        30.0     12.0      7.4 / 19.5 / 9.0       83 / 155 / 61
+    2     57.2        30.1     12.7      7.8 / 22.0 / 8.2       66 / 137 / 49
+    3     56.0        28.5     15.5      10.7 / 23.2 / 12.7     74 / 140 / 64
     paper 56.7        29.9     13.4      (Table II, row A)
 
-Mean 56.5 / 29.9 / 13.6; task 2 is the most adverse in every seed. (Measured after three fixes to the world:
-a release near a goal's slot is a misplacement rather than a drop, a stage lost to a drop no longer counts as a
-success, and the hands start each trial where the masters are; the tuning below was done before them, at
-57.7 / 29.2 / 13.0.) Before this tuning (adverse base logits
-−3.2, neutral dwell 12 s, start weight 3.0, set against the harness alone) the world gave 59.9 / 32.6 / 7.5 on
+Mean 57.1 / 29.5 / 13.4; task 2 is the most adverse in every seed. The last retune came when the world began
+to report misgrasps (a gripper closing on nothing beside an item), which it had not: the operator's planned
+misgrasps had reached neither the affect process nor the annotation flags, so the per-attempt misgrasp rate
+(0.12) had been set with no effect on affect. With them seen, seed 1 went to 54.0 / 28.4 / 17.7 and task 3's
+trials to 92 s (retries); the misgrasp base rate is now 0.05 and the error's weight on frustrated 2.1 (was
+2.5). (Three earlier fixes to the world, before that: a release near a goal's slot is a misplacement rather
+than a drop, a stage lost to a drop no longer counts as a success, and the hands start each trial where the
+masters are.) Before the first tuning against the world (adverse base logits −3.2, neutral dwell 12 s, start
+weight 3.0, set against the harness alone) the world gave 59.9 / 32.6 / 7.5 on
 seed 1, and the full 30-participant study's group A 57.0 / 34.4 / 8.6: the harness's task model is slower and
-errs more than the simulated hands, so its adverse share had run high. What the tuning set: the phase weights
+errs more than the simulated hands, so its adverse share had run high. What that tuning set: the phase weights
 (start → neutral 2.7 until 15 % progress, middle → focused 1.1, release → neutral 3.0 from 80 %) and the
 neutral dwell (9 s) fix the neutral share; the adverse base logits (−2.4 stressed / frustrated) and the
 precision weights (1.7 / 1.3, times difficulty 0.3 / 1.0 / 0.7 for tasks 1–3, over skill) fix the adverse
 share and its task-2 peak.
 
 The harness with the same defaults (`python -m sim.operator.calibrate --participants 10 --seed 1`) gives A
-56.5 / 26.9 / 16.6, B 65.8 / 19.2 / 15.0, C 66.9 / 21.0 / 12.1 (paper B 71.4 / 19.6 / 9.0, C 79.2 / 9.9 /
+59.4 / 25.7 / 15.0, B 64.9 / 21.1 / 14.0, C 69.0 / 19.3 / 11.8 (paper B 71.4 / 19.6 / 9.0, C 79.2 / 9.9 /
 11.0): assistance raises the productive share and lowers the neutral share, in the paper's direction but less
 strongly, as the harness keeps each trial's neutral start and release, which assistance does not reach, and
 group C's oracle trigger fires only on spells that last `detect_s`.

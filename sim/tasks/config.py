@@ -68,6 +68,8 @@ class GraspConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 class ErrorConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     table_margin_m: float
     misplace_factor: float  # released within this many goal tolerances of a slot (but not over one): misplaced
+    empty_close_m: float  # a gripper that closes below this opening with nothing attached closed on nothing
+    misgrasp_factor: float  # ... within this many grasp tolerances of an item's grasp point: a misgrasp
 
 
 class LayoutConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -157,6 +159,9 @@ def validate_tasks(config: TasksConfig, table: ObjectTable) -> TasksConfig:
     _positive("errors table_margin_m", config.errors.table_margin_m)
     if not config.errors.misplace_factor >= 1.0:
         raise ValueError(f"errors misplace_factor must be ≥ 1 (goal tolerances), got {config.errors.misplace_factor}")
+    _positive("errors empty_close_m", config.errors.empty_close_m)
+    if not config.errors.misgrasp_factor >= 1.0:
+        raise ValueError(f"errors misgrasp_factor must be ≥ 1 (grasp tolerances), got {config.errors.misgrasp_factor}")
     _positive("layout approach_height_m", config.layout.approach_height_m)
     if config.layout.max_tries < 1 or config.layout.min_gap_m < 0.0:
         raise ValueError("layout max_tries must be ≥ 1 and min_gap_m ≥ 0")

@@ -14,7 +14,7 @@ from common.messages import TaskEvent
 from sim.world import Pair
 
 RecordKind = Literal["start", "subgoal", "progress", "error", "stop", "end"]
-ErrorKind = Literal["drop", "misplacement", "collision", "timeout"]
+ErrorKind = Literal["misgrasp", "drop", "misplacement", "collision", "timeout"]
 Action = Literal["grasp", "lift", "place"]
 
 

@@ -5,9 +5,11 @@ Call `update()` after each world step. A slave's gripper closing (opening below 
 object; it then follows the TCP and the fingers stop at its width. Opening past the width plus
 `release_margin_m` releases it: over a goal slot that takes it → placed; over a slot that does not (wrong
 kind, full, host not held up) → misplacement error; elsewhere → drop error. Both errors leave the item where
-it falls (straight down, onto the table or a block or rack). A TCP or held object more than `table_margin_m`
-below the table top is a collision error (once per contact). At `timeout_s` the trial ends unsuccessful;
-when every stage holds it ends successful.
+it falls (straight down, onto the table or a block or rack). A gripper that closes on nothing (its opening
+falls below `empty_close_m` with no object attached) within `misgrasp_factor` grasp tolerances of an item's
+grasp point is a misgrasp error; closing on nothing far from every item is no error. A TCP or held object more
+than `table_margin_m` below the table top is a collision error (once per contact). At `timeout_s` the trial
+ends unsuccessful; when every stage holds it ends successful.
 """
 
 from __future__ import annotations
@@ -136,11 +138,14 @@ class TaskTrial:
         self._grip[pair] = opening
         held = next((o for o in self.objects.values() if o.holder == pair), None)
         if held is None and opening < before - 1e-9:
-            self._try_grasp(pair, world, before, opening)
+            grasped = self._try_grasp(pair, world, before, opening)
+            empty = self._cfg.errors.empty_close_m
+            if not grasped and before >= empty > opening:
+                self._misgrasp_rule(pair, world)
         elif held is not None and opening > held.width + self._cfg.grasp.release_margin_m:
             self._release(pair, held, world)
 
-    def _try_grasp(self, pair: Pair, world: World, before: float, opening: float) -> None:
+    def _try_grasp(self, pair: Pair, world: World, before: float, opening: float) -> bool:
         g = self._cfg.grasp
         tcp = world.tcp_pose(pair)
         best: tuple[float, TaskObject] | None = None
@@ -152,13 +157,34 @@ class TaskTrial:
             if d <= g.tolerance_m and (best is None or d < best[0]):
                 best = (d, obj)
         if best is None:
-            return
+            return False
         obj = best[1]
         self._leave_slot(obj)
         obj.status, obj.holder, obj.last_holder = "held", pair, pair
         obj.offset = apply_pose(invert_pose(tcp), obj.base)
         obj.yaw_offset = obj.yaw - tool_yaw(tcp[:3, :3])
         world.slaves[pair].set_gripper_stop(obj.width)
+        return True
+
+    def _misgrasp_rule(self, pair: Pair, world: World) -> None:
+        """The gripper just closed on nothing: a misgrasp if an item was within reach of the fingers."""
+        tcp = world.tcp_pose(pair)[:3, 3]
+        reach = self._cfg.errors.misgrasp_factor * self._cfg.grasp.tolerance_m
+        near = [
+            (float(np.linalg.norm(tcp - o.grasp_point())), o)
+            for o in (self.objects[name] for name in self._items)
+            if o.graspable
+        ]
+        d, obj = min(near, key=lambda x: x[0], default=(math.inf, None))
+        if obj is not None and d <= reach:
+            why = f"{pair} gripper closed {d * 1000:.0f} mm from the {obj.kind}'s grasp point (tolerance "
+            self._emit(
+                "error",
+                error="misgrasp",
+                obj=obj,
+                pair=pair,
+                detail=f"{why}{self._cfg.grasp.tolerance_m * 1000:.0f} mm)",
+            )
 
     def _release(self, pair: Pair, obj: TaskObject, world: World) -> None:
         world.slaves[pair].set_gripper_stop(None)

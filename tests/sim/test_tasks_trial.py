@@ -103,14 +103,25 @@ def test_closing_within_tolerance_attaches_the_object_and_it_follows_the_tcp(kin
     np.testing.assert_allclose(trial.object_point(name, "grasp") - world.tcp_position(pair), grasp_offset, atol=1e-9)
 
 
-def test_closing_outside_the_tolerance_grasps_nothing(kinematics):
+def test_closing_outside_the_tolerance_grasps_nothing_and_is_a_misgrasp(kinematics):
     world, trial = new_trial(kinematics, 1)
     pair, name = trial.pending.pair, trial.pending.item
     before = trial.object_point(name, "base")
-    pick(world, trial, pair, name, dz=TASKS.grasp.tolerance_m + 0.01)
+    records = pick(world, trial, pair, name, dz=TASKS.grasp.tolerance_m + 0.01)
     assert trial.objects[name].status == "free"
     np.testing.assert_allclose(trial.object_point(name, "base"), before)
     assert trial.progress == 0.0
+    errors = kinds(records, "error")
+    assert [(e.error, e.pair, e.object_name) for e in errors] == [("misgrasp", pair, trial.objects[name].kind)]
+    assert "30 mm" in errors[0].detail and trial.errors["misgrasp"] == 1
+
+
+def test_closing_on_nothing_far_from_every_item_is_no_error(kinematics):
+    world, trial = new_trial(kinematics, 1)
+    pair, name = trial.pending.pair, trial.pending.item
+    far = TASKS.errors.misgrasp_factor * TASKS.grasp.tolerance_m + 0.01
+    records = pick(world, trial, pair, name, dz=far)
+    assert trial.objects[name].status == "free" and kinds(records, "error") == []
 
 
 def test_moving_a_closed_gripper_onto_an_object_grasps_nothing(kinematics):
@@ -118,9 +129,10 @@ def test_moving_a_closed_gripper_onto_an_object_grasps_nothing(kinematics):
     pair, name = trial.pending.pair, trial.pending.item
     ready(world, trial, pair, gripper=CLOSED)
     grasp = trial.object_point(name, "grasp")
-    go(world, trial, pair, grasp[:2], grasp[2], CLOSED)
-    grip(world, trial, pair, CLOSED)
+    records = go(world, trial, pair, grasp[:2], grasp[2], CLOSED)
+    records += grip(world, trial, pair, CLOSED)
     assert trial.objects[name].status == "free"
+    assert kinds(records, "error") == []  # no closing stroke near it: not a misgrasp either
 
 
 def test_release_over_the_goal_places_and_elsewhere_drops(kinematics):
