@@ -473,13 +473,14 @@ class SimSession:
 
     def _signals(self, t_ns: int) -> list[Output]:
         site = self.plan.site
-        speed = sum(math.sqrt(float(dq @ dq)) for dq in (self.world.masters[p].dq for p in ("left", "right"))) / 2
-        self.drive = d = self.physio.step(1.0 / self.plan.signal_hz, self.state, self.fatigue.level, speed)
+        left, right = (math.sqrt(float(dq @ dq)) for dq in (self.world.masters[p].dq for p in ("left", "right")))
+        self.drive = d = self.physio.step(1.0 / self.plan.signal_hz, self.state, self.fatigue.level, (left, right))
         out: list[Output] = []
         for side in SIDES:
             fault = self._fault(f"polar-{side}")
             ppg_fault = fault if fault in ("flatline", "clipping", "dropout") else None
-            t, counts = self.ppg[side].step(t_ns, d.hr_bpm, d.hrv_scale, d.artefact, breath_bpm=d.breath_bpm,
+            artefact = d.artefact_sides[0 if side == "left" else 1]
+            t, counts = self.ppg[side].step(t_ns, d.hr_bpm, d.hrv_scale, artefact, breath_bpm=d.breath_bpm,
                                             perfusion=d.perfusion, fault=ppg_fault)  # fmt: skip
             self._beats[side] += list(self.ppg[side].pop_beats())
             chunk = self.imu[side].step(t_ns, self.forearm[side], tremor=d.tremor)

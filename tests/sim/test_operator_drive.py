@@ -48,6 +48,21 @@ def test_fatigue_raises_tremor_and_arm_speed_raises_motion_artefacts():
     assert moving.artefact > still.artefact + 0.3
 
 
+def test_each_forearm_shakes_with_its_own_arm():
+    one = target_drive("focused", OPERATOR, PHYSIO, joint_speed=(1.0, 0.0))
+    left, right = one.artefact_sides
+    assert left == pytest.approx(right + PHYSIO.artefact_per_speed) and right == pytest.approx(0.0)
+    assert one.artefact == pytest.approx((left + right) / 2)
+    driver = PhysioDriver(OPERATOR, PHYSIO)
+    for _ in range(100):
+        d = driver.step(0.1, "focused", joint_speed=(0.0, 1.0))
+    assert d.artefact_sides[1] == pytest.approx(PHYSIO.artefact_per_speed, rel=1e-3) and d.artefact_sides[0] < 1e-9
+    lagged = PhysioDriver(OPERATOR, PHYSIO).step(0.1, "focused", joint_speed=(0.0, 1.0))
+    assert 0.0 < lagged.artefact_sides[1] < 0.5 * PHYSIO.artefact_per_speed  # motion artefacts lag like the rest
+    with pytest.raises(ValueError, match="joint speed"):
+        driver.step(0.1, "focused", joint_speed=(float("nan"), 0.0))
+
+
 def test_heart_rate_follows_a_state_change_with_a_lag_not_a_jump():
     driver = PhysioDriver(OPERATOR, PHYSIO)
     goal = target_drive("stressed", OPERATOR, PHYSIO).hr_bpm

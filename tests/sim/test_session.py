@@ -342,3 +342,25 @@ def test_the_ppg_runs_at_the_135_hz_option_and_hr_goes_on_through_a_ppg_fault():
     assert np.median(np.diff(t)) == pytest.approx(NS_PER_S / 135.0, rel=0.01)
     hr = [m.t_ns for m in notes if m.characteristic != PMD_DATA_UUID]
     assert len([t for t in hr if T0 + 1.5 * NS_PER_S < t < T0 + 3.9 * NS_PER_S]) >= 2  # during the fault too
+
+
+def test_the_forearm_whose_arm_moves_gets_the_motion_artefacts():
+    s = SimSession(SessionPlan(site="t", tasks=(1,), trials_per_task=1, camera_hz=0.1, face_hz=0.1), T0)
+    speed = {"left": [], "right": []}
+    artefact = {"left": [], "right": []}
+    t = T0
+    while t < T0 + 30 * NS_PER_S:
+        t += 10_000_000
+        for pair in ("left", "right"):
+            m = s.world.masters[pair]
+            s.on_joint_command(
+                "slave", JointCommand(t_ns=t, pair=pair, role="slave", q=list(m.q), gripper_m=m.gripper_m)
+            )
+        s.step(t)
+        for i, side in enumerate(("left", "right")):
+            speed[side].append(float(np.linalg.norm(s.world.masters[side].dq)))
+            artefact[side].append(s.drive.artefact_sides[i] if s.drive is not None else 0.0)
+    # the difference between the forearms' artefacts follows the difference between their arms' speeds
+    dv = np.subtract(speed["left"], speed["right"])
+    da = np.subtract(artefact["left"], artefact["right"])
+    assert np.std(dv) > 0.05 and np.corrcoef(dv, da)[0, 1] > 0.6
