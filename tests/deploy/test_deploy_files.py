@@ -19,12 +19,43 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize("path", sorted((REPO / "deploy/hosts").glob("*.json5")), ids=lambda p: p.stem)
-def test_every_host_config_is_a_valid_zenoh_config_with_multicast_off(path):
-    zenoh.Config.from_file(str(path))
-    conf = zenoh_config(BusConfig(zenoh_config=str(path), mode="router" if "router" in path.stem else "peer"))
+def test_every_host_config_is_a_tls_client_of_the_router_or_the_router_with_multicast_off(path):
+    import json
+
+    router = "router" in path.stem
+    conf = zenoh_config(BusConfig(zenoh_config=str(path), mode="router" if router else "client"))
     assert "false" in conf.get_json("scouting/multicast/enabled")
-    listen = conf.get_json("listen/endpoints")
-    assert "0.0.0.0" not in listen and "192.168.10." in listen
+    tls = json.loads(conf.get_json("transport/link/tls"))
+    assert tls["enable_mtls"] is True and tls["root_ca_certificate"] == "/etc/asa/certs/lab-ca.pem"
+    if router:
+        assert json.loads(conf.get_json("listen/endpoints")) == ["tls/192.168.10.1:7447"]
+        assert tls["listen_certificate"] == "/etc/asa/certs/router.pem"
+    else:  # a client: no listener, no peer links around the router's access control
+        assert json.loads(conf.get_json("mode")) == "client" and json.loads(conf.get_json("listen/endpoints")) == []
+        assert json.loads(conf.get_json("connect/endpoints")) == ["tls/192.168.10.1:7447"]
+        assert tls["connect_certificate"] == f"/etc/asa/certs/{path.stem}.pem"
+
+
+def test_the_lab_router_enforces_the_lab_local_access_control():
+    lab = zenoh.Config.from_file(str(REPO / "deploy/hosts/router-host.json5")).get_json("access_control")
+    local = zenoh.Config.from_file(str(REPO / "deploy/lab-local/router.json5")).get_json("access_control")
+    assert lab == local and '"enabled":true' in lab.replace(" ", "")
+
+
+def test_every_lab_service_is_a_client_with_its_host_roles_certificate():
+    from common.config import load_config
+    from services.launcher.profile import load_profile
+    from tests.security.test_lab_local_profile import ROLE_OF, _BusTable
+
+    profile = load_profile("lab")
+    assert profile.router_endpoint == "tls/192.168.10.1:7447"
+    for entry in profile.services:
+        bus = load_config(REPO / entry.config, _BusTable, []).bus
+        host = Path(bus.zenoh_config).stem
+        if entry.name == "router":
+            assert bus.mode == "router" and host == "router-host"
+        else:
+            assert bus.mode == "client" and host == ROLE_OF[entry.name], entry.name
 
 
 @pytest.mark.parametrize("path", sorted((REPO / "deploy/systemd").glob("*.service")), ids=lambda p: p.name)

@@ -63,6 +63,61 @@ def test_other_identities_cannot_command_the_arms(tls_router: TlsRouter, role: s
     assert not _delivered(tls_router, role, key_of(tls_router.site))
 
 
+@pytest.mark.parametrize(
+    ("role", "key_of", "delivered"),
+    [
+        # an affect estimate with a high p_adverse starts an assist: only the estimator box may publish one
+        ("estimator-box", lambda s: keys.affect(s, "P01"), True),
+        ("operator-station", lambda s: keys.affect(s, "P01"), False),
+        ("robot-host", lambda s: keys.physio_features(s, "P01"), False),
+        # arm states feed the coordinator's policies: only the arm controller's host
+        ("robot-host", lambda s: keys.arm_state(s, "left", "slave"), True),
+        ("coordinator-host", lambda s: keys.arm_state(s, "left", "slave"), False),
+        # an episode event ends an assist: the coordinator and the arm controller only
+        ("coordinator-host", lambda s: keys.assist_episode(s, "left"), True),
+        ("estimator-box", lambda s: keys.assist_episode(s, "left"), False),
+        # an object target steers an approach: the perception box only
+        ("perception-box", lambda s: keys.object_target(s, "red_block", "left"), True),
+        ("estimator-box", lambda s: keys.object_target(s, "red_block", "left"), False),
+        ("coordinator-host", lambda s: keys.operator_display(s), True),
+        ("estimator-box", lambda s: keys.operator_display(s), False),
+        ("coordinator-host", lambda s: keys.task_events(s), True),
+        ("perception-box", lambda s: keys.task_events(s), False),
+        ("operator-station", lambda s: keys.sensor_status(s, "polar-left"), True),
+        ("estimator-box", lambda s: keys.sensor_status(s, "polar-left"), False),
+        ("operator-station", lambda s: keys.rgbd(s, "overhead"), False),
+        # a service's health report comes only from the host role that runs it
+        ("coordinator-host", lambda s: keys.health(s, "coordinator"), True),
+        ("recorder", lambda s: keys.health(s, "coordinator"), False),
+        ("estimator-box", lambda s: keys.health(s, "arm_controller"), False),
+    ],
+)
+def test_each_key_space_takes_puts_only_from_the_roles_that_publish_it(tls_router, role, key_of, delivered):
+    assert _delivered(tls_router, role, key_of(tls_router.site)) is delivered
+
+
+def _token_seen(router: TlsRouter, role: str, key: str) -> bool:
+    """Whether `role`'s liveliness token on `key` reaches a watcher; a token on an open key from the same session
+    must be seen first, so a missing one is a denial, not a slow declaration."""
+    import time
+
+    marker = keys.liveliness(router.site, "acl-marker")
+    with router.client("coordinator-host") as rx, router.client(role) as tx:
+        tx.liveliness_token(marker)
+        tx.liveliness_token(key)
+        deadline = time.monotonic() + 10.0
+        while not rx.alive(marker, timeout_s=0.5):
+            assert time.monotonic() < deadline, f"the token on the open key {marker} never arrived"
+        time.sleep(0.3)
+        return bool(rx.alive(key, timeout_s=0.5))
+
+
+@pytest.mark.parametrize(("role", "seen"), [("coordinator-host", True), ("estimator-box", False), ("recorder", False)])
+def test_only_the_coordinator_host_declares_the_coordinators_liveliness(tls_router: TlsRouter, role: str, seen: bool):
+    # the arm controller aborts an assist when the coordinator's token goes: a spoofed one would hide its death
+    assert _token_seen(tls_router, role, keys.liveliness(tls_router.site, "coordinator")) is seen
+
+
 def test_perception_publishes_only_its_rgbd_frames_under_raw(tls_router: TlsRouter):
     site = tls_router.site
     assert _delivered(tls_router, "perception-box", keys.rgbd(site, "overhead"))

@@ -61,3 +61,25 @@ def test_certs_sh_is_idempotent_and_force_renews(tmp_path: Path):
     ca, leaf = str(tmp_path / "lab-ca.pem"), str(tmp_path / "robot-host.pem")
     verify = subprocess.run(["openssl", "verify", "-CAfile", ca, leaf], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stdout + verify.stderr
+
+
+def test_certs_sh_adds_the_lab_addresses_and_can_keep_the_ca_key_elsewhere(tmp_path: Path):
+    out, ca_dir = tmp_path / "hosts", tmp_path / "offline"
+    args = ["--address", "router=192.168.10.1", "--address", "router=router.lab", "--ca-dir", str(ca_dir)]
+    subprocess.run(["bash", str(CERTS_SH), str(out), *args], check=True, capture_output=True)
+    assert (ca_dir / "lab-ca.key").exists() and not (out / "lab-ca.key").exists()
+    assert (out / "lab-ca.pem").read_bytes() == (ca_dir / "lab-ca.pem").read_bytes()
+
+    def san(role: str) -> str:
+        argv = ["openssl", "x509", "-in", str(out / f"{role}.pem"), "-noout", "-ext", "subjectAltName"]
+        return subprocess.run(argv, check=True, capture_output=True, text=True).stdout
+
+    assert "IP Address:192.168.10.1" in san("router") and "DNS:router.lab" in san("router")
+    assert "192.168.10.1" not in san("robot-host")
+    verify = subprocess.run(["openssl", "verify", "-CAfile", str(out / "lab-ca.pem"), str(out / "router.pem")],
+                            capture_output=True, text=True)  # fmt: skip
+    assert verify.returncode == 0, verify.stdout + verify.stderr
+    bad = subprocess.run(
+        ["bash", str(CERTS_SH), str(out), "--address", "nobody=1.2.3.4"], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "ROLE one of" in bad.stderr

@@ -22,7 +22,8 @@ def _event(trial: int) -> TaskEvent:
 def test_peers_with_lab_ca_certificates_exchange_messages_through_the_tls_router(tls_router: TlsRouter):
     key = keys.task_events(tls_router.site)
     got: list[int] = []
-    with tls_router.client("coordinator-host") as rx, tls_router.client("operator-station") as tx:
+    # the experimenter's console (coordinator host) to the operator station's dashboard
+    with tls_router.client("operator-station") as rx, tls_router.client("coordinator-host") as tx:
         rx.subscribe(key, TaskEvent, lambda k, m: got.append(m.trial))
         pub = tx.publisher(key, TaskEvent)
         assert put_until(lambda: pub.put(_event(7)), lambda: bool(got)), tls_router.log_text()[-2000:]
