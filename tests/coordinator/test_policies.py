@@ -196,6 +196,19 @@ def test_geometry_fires_on_repeated_failed_grasps_of_the_subgoal():
     assert rig.events[0].reason == "2 failed grasps of 'red_block' (limit 2)"
 
 
+def test_geometry_counts_the_simulators_failed_grasps_by_the_kind_leading_their_detail():
+    from sim.tasks.records import TaskRecord
+
+    rig = geometry_rig()
+    for error in ("misgrasp", "collision", "drop"):
+        ev = TaskRecord(1.0, "error", 0.0, pair="left", error=error, detail="left gripper closed 30 mm from it")
+        detail = ev.as_task_event(t_ns=1, participant="P01", group="B", task=1, trial=1).detail
+        assert detail.startswith(f"{error}: ")
+        rig.task("error", pair="left", detail=detail)
+    assert rig.states()[:2] == ["triggered", "requested"]
+    assert rig.events[0].reason == "2 failed grasps of 'red_block' (limit 2)"
+
+
 def test_failed_grasps_of_a_previous_subgoal_do_not_count():
     rig = geometry_rig()
     rig.task("error", pair="left", detail="drop")

@@ -4,8 +4,8 @@ The rule fires for the pending sub-goal (object o, handled by pair i) when eithe
 1. lingering: the slave TCP of pair i stays within `radius_m` of o's latest position (ObjectTarget in pair i's
    base frame, no older than `target_max_age_s`) for `dwell_s` without task progress — a progress event that
    raises the task progress, or a new or achieved sub-goal, restarts the dwell; or
-2. failed grasps: `max_failed_grasps` task errors on the pending sub-goal whose detail is one of
-   `failure_details` ("drop", "misgrasp").
+2. failed grasps: `max_failed_grasps` task errors on the pending sub-goal whose kind (the detail, or its part
+   before the first ":") is one of `failure_details` ("drop", "misgrasp").
 After firing, the rule waits `cooldown_s` before it fires again. The TCP comes from the slave's joint angles
 through forward kinematics (ArmKinematics.default().fk), or from an injected `TcpSource`.
 """
@@ -60,7 +60,8 @@ class GeometryPolicy(AssistPolicy):
         pending = self.progress.pending
         if ev.kind != "error" or pending is None or ev.pair not in ("", pending.pair):
             return None
-        if ev.detail.strip().lower() not in self._failure_details:
+        # the error's kind leads its detail ("misgrasp: left gripper closed 30 mm from ..."), see TaskEvent
+        if ev.detail.split(":", 1)[0].strip().lower() not in self._failure_details:
             return None
         self._failures += 1
         if self._failures < self.config.max_failed_grasps or not self._cooled(ev.t_ns):
