@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 import msgspec
 
@@ -39,6 +39,9 @@ class BusConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     connect: list[str] | None = None
     listen: list[str] | None = None
     lease_ms: int = 3000
+    # a client keeps trying to reach its router this long before its session fails to open (a router that is
+    # still starting, a TLS handshake lost under load); a peer retries in the background anyway
+    connect_timeout_s: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 10.0
     shared_memory: bool = False
     zenoh_config: str | None = None  # a per-host JSON5 file (deploy/hosts/), applied before the fields here
     tls: TlsConfig | None = None
@@ -75,6 +78,22 @@ class ServiceConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fi
 
     bus: BusConfig = msgspec.field(default_factory=BusConfig)
     runtime: RuntimeConfig = msgspec.field(default_factory=RuntimeConfig)
+
+
+def client_bus(
+    site: str, connect: list[str] | None, zenoh_config: str | None = None, connect_timeout_s: float = 10.0
+) -> BusConfig:
+    """A one-off tool's session (the experimenter console, the session runner): a client of the router. With
+    `zenoh_config` (a host file of deploy/hosts/, e.g. coordinator-host.json5 on a TLS lab) its endpoints and
+    TLS come from the file unless `connect` is given; without, `connect` or the loopback router."""
+    if zenoh_config is not None and not Path(zenoh_config).is_file():
+        raise ValueError(f"--zenoh-config {zenoh_config}: no such file")
+    if zenoh_config is None:
+        connect = connect or [DEFAULT_ROUTER_ENDPOINT]
+    return BusConfig(
+        site=site, mode="client", connect=connect or None, listen=[], zenoh_config=zenoh_config,
+        connect_timeout_s=connect_timeout_s,
+    )  # fmt: skip
 
 
 def _format_validation(path: str, exc: msgspec.ValidationError) -> str:

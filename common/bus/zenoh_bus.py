@@ -48,6 +48,8 @@ def zenoh_config(cfg: BusConfig) -> zenoh.Config:
         conf.insert_json5(path, json.dumps(value))
 
     put("mode", cfg.mode)
+    if cfg.mode == "client":
+        put("connect/timeout_ms", round(cfg.connect_timeout_s * 1000))
     if cfg.connect is not None or not cfg.zenoh_config:
         put("connect/endpoints", cfg.connect_endpoints())
     if cfg.listen is not None or not cfg.zenoh_config:

@@ -11,9 +11,11 @@ import argparse
 import sys
 import time
 
+import zenoh
+
 from common import keys
 from common.bus import Bus, open_zenoh
-from common.config import DEFAULT_ROUTER_ENDPOINT, BusConfig
+from common.config import DEFAULT_ROUTER_ENDPOINT, client_bus
 from common.messages import Message, OperatorStop, TaskEvent
 from common.time import wall_ns
 
@@ -36,7 +38,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--connect",
         action="append",
         metavar="ENDPOINT",
-        help=f"router endpoint to connect to (repeatable; default {DEFAULT_ROUTER_ENDPOINT})",
+        help=f"router endpoint to connect to (repeatable; default {DEFAULT_ROUTER_ENDPOINT}, or the --zenoh-config's)",
+    )
+    parser.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="this host's Zenoh config (deploy/hosts/coordinator-host.json5 on a TLS lab): its router and certificate",
     )
     parser.add_argument(
         "--linger-s", type=float, default=0.5, help="seconds to stay connected so the message is delivered"
@@ -89,17 +96,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         key, msg = trial_message(args, wall_ns())
         # a client: everything goes through the router, with no peer links to set up for one message
-        cfg = BusConfig(site=args.site, mode="client", connect=args.connect or [DEFAULT_ROUTER_ENDPOINT], listen=[])
+        cfg = client_bus(args.site, args.connect, args.zenoh_config, connect_timeout_s=CONNECT_TIMEOUT_S)
     except ValueError as exc:
         print(f"asa trial: {exc}", file=sys.stderr)
         return 2
-    bus = open_zenoh(cfg)
+    router = ", ".join(cfg.connect) if cfg.connect else f"the router of {cfg.zenoh_config}"
+    try:
+        bus = open_zenoh(cfg)
+    except zenoh.ZError as exc:
+        print(f"asa trial: cannot reach {router} within {CONNECT_TIMEOUT_S:g} s: {exc}", file=sys.stderr)
+        return 1
     try:
         seen = _routing_ready(bus, args.site, CONNECT_TIMEOUT_S)
         if not seen:
             print(
                 f"asa trial: warning: no service is visible on site {args.site!r} via "
-                f"{', '.join(cfg.connect_endpoints())} after {CONNECT_TIMEOUT_S:g} s; publishing anyway",
+                f"{router} after {CONNECT_TIMEOUT_S:g} s; publishing anyway",
                 file=sys.stderr,
             )
         elif keys.liveliness(args.site, "coordinator") not in seen:

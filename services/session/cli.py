@@ -33,6 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--record", action="store_true", help="simulator: record each task to MCAP under OUT/recordings")
     p.add_argument("--site", default="sim", help="live: the bus site")
     p.add_argument("--connect", action="append", metavar="ENDPOINT", help="live: router endpoint (repeatable)")
+    p.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="live: this host's Zenoh config (deploy/hosts/coordinator-host.json5 on a TLS lab)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,10 +62,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_live(args: argparse.Namespace, opts: SessionOptions) -> int:
     from common.bus import open_zenoh
-    from common.config import DEFAULT_ROUTER_ENDPOINT, BusConfig
+    from common.config import client_bus
     from services.session.live_backend import LiveBackend
 
-    bus = open_zenoh(BusConfig(site=args.site, mode="client", connect=args.connect or [DEFAULT_ROUTER_ENDPOINT]))
+    bus = open_zenoh(client_bus(args.site, args.connect, args.zenoh_config))
     try:
         backend = LiveBackend(
             bus, args.site, args.participant, args.group, args.out / "recordings", print, input,

@@ -37,7 +37,7 @@ class PhysioDrive:
     perfusion: float  # pulse amplitude as a fraction of the PPG DC level
     tremor: float  # IMU tremor factor (1 = resting physiological tremor)
     artefact: float  # PPG motion-artefact intensity (0 = none, 1 ≈ three pulse amplitudes), both forearms' mean
-    artefact_sides: tuple[float, float] = (0.0, 0.0)  # ... of the left and the right forearm
+    artefact_sides: tuple[float, float]  # ... of the left and the right forearm
 
 
 def _speeds(joint_speed: float | tuple[float, float]) -> np.ndarray:
@@ -113,10 +113,11 @@ class PhysioDriver:
             raise ValueError(f"time step must be ≥ 0, got {dt_s} s")
         if state not in self._shift:
             raise ValueError(f"unknown affect state {state!r}; the states are {sorted(self._shift)}")
+        speeds = _speeds(joint_speed)  # checked before any state moves
         shift = self._shift[state] + fatigue * self._fatigue_shift
         gain = 1.0 - np.exp(-dt_s / self._tau)
         self._x += gain * (_target(self._baseline, shift) - self._x)
-        self._motion += gain[5] * (self._config.artefact_per_speed * _speeds(joint_speed) - self._motion)
+        self._motion += gain[5] * (self._config.artefact_per_speed * speeds - self._motion)
         d = _drive(self._x, self._motion)
         if self._rng is None or self._config.hr_wander_bpm <= 0:
             return d

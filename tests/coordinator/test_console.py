@@ -92,3 +92,9 @@ def test_trial_events_reach_a_subscriber_through_a_live_router():
     finally:
         router.send_signal(signal.SIGTERM)
         router.wait(10)
+
+
+def test_no_router_is_one_line_and_exit_code_1(capsys):
+    argv = ["start", *TRIAL, "--site", "nobody", "--connect", f"tcp/127.0.0.1:{free_port()}"]
+    assert console.run(parse(*argv)) == 1
+    assert "cannot reach tcp/127.0.0.1:" in capsys.readouterr().err

@@ -7,6 +7,9 @@ import subprocess
 import threading
 import time
 
+import pytest
+import zenoh
+
 from common import keys
 from common.messages import Health, TaskEvent
 from tests.integration.echo_service import ping_key, pong_key
@@ -80,3 +83,24 @@ def test_graceful_shutdown_closes_every_process_within_two_seconds(site):
         assert code == 0, proc.tail()
         assert time.monotonic() - t0 < 2.5, f"{proc.name} took {time.monotonic() - t0:.2f} s to stop"
         assert "stopped" in proc.tail()
+
+
+def test_a_client_started_before_its_router_joins_once_the_router_is_up(site):
+    from common.bus import open_zenoh
+    from common.config import BusConfig
+
+    opened: list[object] = []
+    cfg = BusConfig(site=site.name, mode="client", connect=[site.endpoint], listen=[], connect_timeout_s=20.0)
+    thread = threading.Thread(target=lambda: opened.append(open_zenoh(cfg)), daemon=True)
+    thread.start()
+    time.sleep(1.5)  # the client is trying a port nobody listens on yet
+    assert not opened
+    site.start_router()
+    thread.join(25.0)
+    assert opened, "the client gave up before the router came up"
+    opened[0].close()
+    late = BusConfig(site=site.name, mode="client", connect=["tcp/127.0.0.1:9"], listen=[], connect_timeout_s=0.5)
+    t0 = time.monotonic()
+    with pytest.raises(zenoh.ZError, match="Unable to connect"):
+        open_zenoh(late)
+    assert time.monotonic() - t0 < 10.0  # it gives up after its own timeout

@@ -83,6 +83,12 @@ def test_other_identities_cannot_command_the_arms(tls_router: TlsRouter, role: s
         ("estimator-box", lambda s: keys.operator_display(s), False),
         ("coordinator-host", lambda s: keys.task_events(s), True),
         ("perception-box", lambda s: keys.task_events(s), False),
+        ("robot-host", lambda s: keys.task_events(s), False),  # a task error would abort an assist
+        ("sim", lambda s: keys.task_events(s), True),  # the lab-local simulator's operator
+        ("sim", lambda s: keys.sim_arm_joints(s, "left", "slave"), True),
+        ("robot-host", lambda s: keys.sim_arm_target(s, "left", "slave"), True),  # the arm controller's sim backend
+        ("operator-station", lambda s: keys.sim_arm_target(s, "left", "slave"), False),
+        ("sim", lambda s: keys.joint_command(s, "left", "slave"), False),
         ("operator-station", lambda s: keys.sensor_status(s, "polar-left"), True),
         ("estimator-box", lambda s: keys.sensor_status(s, "polar-left"), False),
         ("operator-station", lambda s: keys.rgbd(s, "overhead"), False),

@@ -14,7 +14,7 @@ from tests.security.lab import CERTS_SH
 
 ROLE_OF = {"router": "router", "arm_controller": "robot-host", "perception": "perception-box",
            "estimator": "estimator-box", "coordinator": "coordinator-host", "sensor_hub": "operator-station",
-           "recorder": "recorder", "dashboard": "operator-station", "sim": "robot-host"}  # fmt: skip
+           "recorder": "recorder", "dashboard": "operator-station", "sim": "sim"}  # fmt: skip
 
 
 class _BusTable(msgspec.Struct, frozen=True, kw_only=True):

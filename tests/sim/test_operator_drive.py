@@ -59,8 +59,10 @@ def test_each_forearm_shakes_with_its_own_arm():
     assert d.artefact_sides[1] == pytest.approx(PHYSIO.artefact_per_speed, rel=1e-3) and d.artefact_sides[0] < 1e-9
     lagged = PhysioDriver(OPERATOR, PHYSIO).step(0.1, "focused", joint_speed=(0.0, 1.0))
     assert 0.0 < lagged.artefact_sides[1] < 0.5 * PHYSIO.artefact_per_speed  # motion artefacts lag like the rest
+    before = driver.drive
     with pytest.raises(ValueError, match="joint speed"):
         driver.step(0.1, "focused", joint_speed=(float("nan"), 0.0))
+    assert driver.drive == before  # a refused step moves nothing
 
 
 def test_heart_rate_follows_a_state_change_with_a_lag_not_a_jump():
