@@ -14,14 +14,15 @@ ENC = "application/octet-stream"
 MARKERS = 10  # rounds of puts seen arriving on the open key before a key's silence counts as a denial
 
 
-def _delivered(router: TlsRouter, publisher_role: str, key: str) -> bool:
-    """Whether `publisher_role`'s put on `key` reaches a subscriber. The put is repeated with a marker on an open
-    key after it: `key` arriving ends it; otherwise MARKERS markers must arrive first. One marker is not enough:
-    the two subscriptions reach the publisher separately, and a put before its key's subscription got there was
-    dropped at the publisher while the marker behind it went through (seen once in CI)."""
+def _delivered(router: TlsRouter, publisher_role: str, key: str, receiver_role: str = "coordinator-host") -> bool:
+    """Whether `publisher_role`'s put on `key` reaches a subscriber holding `receiver_role`'s certificate. The put
+    is repeated with a marker on an open key after it: `key` arriving ends it; otherwise MARKERS markers must
+    arrive first. One marker is not enough: the two subscriptions reach the publisher separately, and a put before
+    its key's subscription got there was dropped at the publisher while the marker behind it went through (seen
+    once in CI)."""
     marker = keys.health(router.site, "acl-marker")  # health/** is open to every identity
     seen: dict[str, list[bytes]] = {key: [], marker: []}
-    with router.client("coordinator-host") as rx, router.client(publisher_role) as tx:
+    with router.client(receiver_role) as rx, router.client(publisher_role) as tx:
         for k in seen:
             rx.subscribe(k, None, lambda raw: seen[raw.key].append(raw.payload))
 
@@ -100,6 +101,25 @@ def test_other_identities_cannot_command_the_arms(tls_router: TlsRouter, role: s
 )
 def test_each_key_space_takes_puts_only_from_the_roles_that_publish_it(tls_router, role, key_of, delivered):
     assert _delivered(tls_router, role, key_of(tls_router.site)) is delivered
+
+
+@pytest.mark.parametrize(
+    ("publisher", "key_of", "receiver", "delivered"),
+    [
+        # the health data (PPG, face video, affect) reaches only the roles that process or show it
+        ("operator-station", lambda s: keys.ppg(s, "left"), "estimator-box", True),
+        ("operator-station", lambda s: keys.ppg(s, "left"), "recorder", True),
+        ("operator-station", lambda s: keys.face_frame(s), "robot-host", False),
+        ("operator-station", lambda s: keys.ppg(s, "left"), "perception-box", False),
+        ("estimator-box", lambda s: keys.affect(s, "P01"), "coordinator-host", True),
+        ("estimator-box", lambda s: keys.affect(s, "P01"), "operator-station", True),  # the dashboard
+        ("estimator-box", lambda s: keys.affect(s, "P01"), "robot-host", False),
+        ("estimator-box", lambda s: keys.physio_features(s, "P01"), "sim", False),
+        ("perception-box", lambda s: keys.rgbd(s, "overhead"), "robot-host", True),  # not health data
+    ],
+)
+def test_health_data_reaches_only_the_roles_that_use_it(tls_router, publisher, key_of, receiver, delivered):
+    assert _delivered(tls_router, publisher, key_of(tls_router.site), receiver) is delivered
 
 
 def _token_seen(router: TlsRouter, role: str, key: str) -> bool:
