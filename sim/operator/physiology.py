@@ -36,8 +36,13 @@ class PhysioDrive:
     breath_bpm: float
     perfusion: float  # pulse amplitude as a fraction of the PPG DC level
     tremor: float  # IMU tremor factor (1 = resting physiological tremor)
-    artefact: float  # PPG motion-artefact intensity (0 = none, 1 ≈ three pulse amplitudes), both forearms' mean
-    artefact_sides: tuple[float, float]  # ... of the left and the right forearm
+    # PPG motion-artefact intensity of the left and the right forearm (0 = none, 1 ≈ three pulse amplitudes)
+    artefact_sides: tuple[float, float]
+
+    @property
+    def artefact(self) -> float:
+        """Both forearms' mean motion-artefact intensity."""
+        return 0.5 * (self.artefact_sides[0] + self.artefact_sides[1])
 
 
 def _speeds(joint_speed: float | tuple[float, float]) -> np.ndarray:
@@ -65,9 +70,7 @@ def _target(baseline: np.ndarray, shift: np.ndarray) -> np.ndarray:
 def _drive(x: np.ndarray, motion: np.ndarray) -> PhysioDrive:
     """The drive from the state channels `x` and the forearms' lagged motion artefacts."""
     values = x.tolist()
-    sides = (values[5] + float(motion[0]), values[5] + float(motion[1]))
-    values[5] = 0.5 * (sides[0] + sides[1])
-    return PhysioDrive(*values, artefact_sides=sides)
+    return PhysioDrive(*values[:5], artefact_sides=(values[5] + float(motion[0]), values[5] + float(motion[1])))
 
 
 def target_drive(
