@@ -2,9 +2,10 @@
 
 import cv2
 import numpy as np
+import pytest
 
 from services.estimator.face.tracking import FaceTracker, HaarFaceDetector, TrackerConfig, crop_face, iou
-from sim.face_render import FaceParams, render_face
+from sim.face_render import FaceParams, render_face, render_no_face
 
 
 def _gray(params: FaceParams, seed: int = 0) -> np.ndarray:
@@ -57,6 +58,53 @@ def test_smoothing_damps_a_one_frame_jitter() -> None:
     a = tracker.update(_gray(FaceParams()))
     b = tracker.update(_gray(FaceParams(head_dx=10), seed=1))
     assert 0 < _centre(b)[0] - _centre(a)[0] < 10
+
+
+def _drifting_smiling_faces(n: int) -> list[np.ndarray]:
+    params = [
+        FaceParams(
+            smile=0.8 * np.sin(i / 5),
+            head_dx=30 * np.sin(i / 9),
+            head_dy=12 * np.cos(i / 11),
+            tilt_deg=3 * np.sin(i / 7),
+        )
+        for i in range(n)
+    ]
+    return [_gray(p, seed=i) for i, p in enumerate(params)]
+
+
+def test_template_following_between_cascade_runs_stays_on_the_cascades_box() -> None:
+    frames = _drifting_smiling_faces(40)
+    every = FaceTracker(TrackerConfig(haar_every=1))
+    followed = FaceTracker(TrackerConfig(haar_every=3))
+    reference = [every.update(f) for f in frames]
+    boxes = [followed.update(f) for f in frames]
+    assert every.template_follows == 0
+    assert followed.template_follows >= len(frames) // 2  # two frames in three, less a weak match now and then
+    assert followed.roi_detections < every.roi_detections / 2
+    for i, (a, b) in enumerate(zip(reference, boxes, strict=True)):
+        assert a is not None and b is not None, f"frame {i} lost"
+        assert iou(a, b) > 0.85, f"frame {i}: followed {b}, cascade {a}"
+
+
+def test_a_face_that_leaves_between_cascade_runs_is_lost_at_once() -> None:
+    tracker = FaceTracker(TrackerConfig(haar_every=5))
+    assert tracker.update(_gray(FaceParams())) is not None
+    assert tracker.update(_gray(FaceParams(head_dx=4), seed=1)) is not None
+    assert tracker.template_follows == 1
+    empty = cv2.cvtColor(render_no_face(rng=np.random.default_rng(2)), cv2.COLOR_RGB2GRAY)
+    assert tracker.update(empty) is None  # the template's weak match hands the frame to the cascade, which finds none
+    assert tracker.update(np.full((480, 640), 55, np.uint8)) is None
+    assert tracker.template_follows == 1
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("haar_every", 0), ("template_px", 4), ("search_margin", 0.0), ("min_match", 1.5)],
+)
+def test_tracker_config_refuses_settings_out_of_range(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=field):
+        TrackerConfig(**{field: value})
 
 
 def test_crop_face_is_square_with_margin_and_repeats_edges_outside_the_frame() -> None:

@@ -1,8 +1,12 @@
 """Haar face detection with tracking between detections, and the square face crop the backbones take.
 
 A full-frame detection (on a downscaled copy) runs every `redetect_every` frames or when the track is lost;
-in between, the face is searched only near the last box (a small ROI, itself scaled so the face is ~40 px),
-which is several times cheaper. The box is smoothed so that the crop does not jitter frame to frame.
+in between, the cascade searches only near the last box (a small ROI, itself scaled so the face is ~40 px),
+which is several times cheaper, and only every `haar_every` frames: on the frames between, the face is
+followed by normalised cross-correlation with the grey face of the last cascade detection (a 32 px template in
+a window around the last box, a tenth of the ROI cascade's cost). A weak match (the face turned, covered or
+gone) hands the frame back to the cascade, so the template never drifts: it is taken from cascade detections
+only. The box is smoothed so that the crop does not jitter frame to frame.
 """
 
 from dataclasses import dataclass
@@ -19,7 +23,7 @@ Box = tuple[int, int, int, int]  # x, y, w, h in frame pixels
 class TrackerConfig:
     """Detection and tracking settings (sizes in frame pixels)."""
 
-    redetect_every: int = 30
+    redetect_every: int = 90  # a full-frame search (another face, a wrong track) every 9 s at 10 Hz
     detect_width: int = 320
     min_face: int = 64
     roi_scale: float = 1.3
@@ -30,6 +34,20 @@ class TrackerConfig:
     scale_factor: float = 1.1
     min_neighbors: int = 5
     roi_min_neighbors: int = 3  # near the last box a weaker vote suffices: fewer spurious track losses
+    haar_every: int = 3  # the cascade runs on every third frame; 1 = on every frame (no template following)
+    template_px: int = 32  # the followed template's side (the face box scaled to it)
+    search_margin: float = 0.25  # of the box side, around the last box: where the template is searched
+    min_match: float = 0.7  # normalised cross-correlation below which the cascade takes the frame
+
+    def __post_init__(self) -> None:
+        if self.haar_every < 1:
+            raise ValueError(f"haar_every must be >= 1 (1: the cascade on every frame), got {self.haar_every}")
+        if not 8 <= self.template_px <= 128:
+            raise ValueError(f"template_px must be in [8, 128], got {self.template_px}")
+        if not 0.0 < self.search_margin <= 1.0:
+            raise ValueError(f"search_margin must be in (0, 1] of the box side, got {self.search_margin}")
+        if not -1.0 <= self.min_match <= 1.0:
+            raise ValueError(f"min_match must be a correlation in [-1, 1], got {self.min_match}")
 
 
 class HaarFaceDetector:
@@ -70,27 +88,69 @@ class FaceTracker:
         self._detector = detector or HaarFaceDetector(HAAR_FRONTAL, config.scale_factor, config.min_neighbors)
         self._box: np.ndarray | None = None  # smoothed x, y, w, h as floats
         self._since_full = 0
+        self._since_haar = 0
+        self._template: tuple[np.ndarray, float] | None = None  # (grey face at template_px, its scale)
         self.full_detections = 0
         self.roi_detections = 0
+        self.template_follows = 0
 
     def reset(self) -> None:
         """Forget the track (the next frame runs a full detection)."""
         self._box = None
+        self._template = None
 
     def update(self, gray: np.ndarray) -> Box | None:
         """The face box in this grayscale frame, or None when no face is found."""
         self._since_full += 1
+        self._since_haar += 1
+        cascade = True
         if self._box is None or self._since_full >= self.config.redetect_every:
             found = self._detect_full(gray)
+        elif self._since_haar < self.config.haar_every and (found := self._follow(gray)) is not None:
+            cascade = False
         else:
             # a miss near the last box means the track is lost: fall back to a full-frame search
             found = self._detect_near(gray) or self._detect_full(gray)
         if found is None:
-            self._box = None
+            self.reset()
             return None
         self._box = self._smooth(found)
+        if cascade:
+            self._since_haar = 0
+            self._template = self._take_template(gray) if self.config.haar_every > 1 else None
         x, y, w, h = np.rint(self._box).astype(int)
         return int(x), int(y), int(w), int(h)
+
+    def _take_template(self, gray: np.ndarray) -> tuple[np.ndarray, float] | None:
+        x, y, w, h = np.rint(self._box).astype(int)
+        x0, y0, x1, y1 = max(0, x), max(0, y), min(gray.shape[1], x + w), min(gray.shape[0], y + h)
+        if x1 - x0 < w or y1 - y0 < h or w < 16:
+            return None  # a face cut by the frame's edge: the cascade follows it instead
+        scale = self.config.template_px / w
+        face = cv2.resize(gray[y0:y1, x0:x1], (self.config.template_px, round(h * scale)), interpolation=cv2.INTER_AREA)
+        return face, scale
+
+    def _follow(self, gray: np.ndarray) -> Box | None:
+        """The last box moved to where the template correlates best, or None on a weak match."""
+        if self._template is None:
+            return None
+        template, scale = self._template
+        x, y, w, h = self._box
+        pad = self.config.search_margin * max(w, h)
+        x0, y0 = max(0, int(x - pad)), max(0, int(y - pad))
+        x1, y1 = min(gray.shape[1], int(x + w + pad) + 1), min(gray.shape[0], int(y + h + pad) + 1)
+        size = (round((x1 - x0) * scale), round((y1 - y0) * scale))
+        if size[0] <= template.shape[1] or size[1] <= template.shape[0]:
+            return None
+        window = cv2.resize(gray[y0:y1, x0:x1], size, interpolation=cv2.INTER_AREA)
+        if float(window.std()) < 2.0:
+            return None  # a flat image (a covered lens) correlates with nothing
+        score = cv2.matchTemplate(window, template, cv2.TM_CCOEFF_NORMED)
+        _, best, _, (bx, by) = cv2.minMaxLoc(score)
+        if not best >= self.config.min_match:
+            return None
+        self.template_follows += 1
+        return round(x0 + bx / scale), round(y0 + by / scale), round(w), round(h)
 
     def _pick(self, boxes: list[Box]) -> Box | None:
         if not boxes:
