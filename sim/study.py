@@ -56,6 +56,10 @@ BATCH_SIM = [
     "repeat=false",
 ]  # fmt: skip
 BATCH_ARM = ["control.rate_hz=50.0", "control.state_publish_hz=20.0", "relay.max_step_rad=0.06"]
+# The estimate at 5 Hz: the study matches each annotation to the nearest prediction within seconds (3 s by
+# default), and the trigger's hold (1 s) and gap limit (0.5 s) are times, not estimate counts; the face window
+# (2 s at 5 Hz) and the signal windows (2 s, 10 s) are the same at any estimate rate.
+BATCH_ESTIMATOR = ["rate_hz=5.0"]
 
 
 class BatchRunError(RuntimeError):
@@ -284,7 +288,11 @@ def start_participant(
         run.baseline.begin(network.clock.now_ns())
     if traits:
         sim.append("traits={" + ", ".join(f"{k} = {float(v)}" for k, v in traits.items()) + "}")
-    overrides = {"sim": sim, "arm_controller": BATCH_ARM, "estimator": [f"operator={participant!r}", *estimator]}
+    overrides = {
+        "sim": sim,
+        "arm_controller": BATCH_ARM,
+        "estimator": [f"operator={participant!r}", *BATCH_ESTIMATOR, *estimator],
+    }
     if recorder is not None:
         overrides["recorder"] = list(recorder)
     stack = start_stack(network, overrides=overrides, with_recorder=recorder is not None)
