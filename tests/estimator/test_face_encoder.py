@@ -72,13 +72,51 @@ def test_lowered_inner_brows_push_toward_sad_or_angry(encoder: FaceEncoder) -> N
     assert frown["happy"] < 0.1
 
 
-def test_observe_refuses_frames_that_are_not_rgb_uint8(encoder: FaceEncoder) -> None:
+def test_observe_refuses_frames_that_are_not_rgb_or_grey_uint8(encoder: FaceEncoder) -> None:
     with pytest.raises(ValueError, match="H, W, 3"):
-        encoder.observe(np.zeros((480, 640), np.uint8))
+        encoder.observe(np.zeros((480, 640, 4), np.uint8))
     with pytest.raises(ValueError, match="uint8"):
         encoder.observe(np.zeros((480, 640, 3), np.float32))
+    with pytest.raises(ValueError, match="uint8"):
+        encoder.observe(np.zeros((480, 640), np.float32))
+
+
+def test_the_grey_model_reads_a_grey_frame_as_it_reads_the_rgb_one(encoder: FaceEncoder) -> None:
+    import cv2
+
+    assert encoder.takes_gray  # the mini-Xception reads grey crops
+    rgb = render_face(FaceParams(smile=0.5), rng=np.random.default_rng(4))
+    encoder.tracker.reset()
+    from_rgb = encoder.observe(rgb)
+    encoder.tracker.reset()
+    from_gray = encoder.observe(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+    assert from_rgb is not None and from_gray is not None
+    assert from_gray.box == from_rgb.box
+    np.testing.assert_array_equal(from_gray.embedding, from_rgb.embedding)
 
 
 def test_default_encoder_says_how_to_build_a_missing_model(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="python -m models.face.build_fer"):
         FaceEncoder.default(tmp_path / "fer_mini_xception.onnx")
+
+
+def test_the_backbone_runs_a_batch_of_one_with_the_free_batch_graphs_outputs(encoder: FaceEncoder) -> None:
+    """The session fixes the batch to 1 so that the paddings' shape arithmetic folds away; the numbers stay."""
+    import onnx
+    import onnxruntime as ort
+
+    from models.face.paths import FER_ONNX
+    from services.estimator.face.backbone import batch_of_one
+
+    model = onnx.load(str(FER_ONNX))
+    assert model.graph.input[0].type.tensor_type.shape.dim[0].dim_param  # the file's batch is free
+    fixed = batch_of_one(model)
+    assert fixed.graph.input[0].type.tensor_type.shape.dim[0].dim_value == 1
+    assert model.graph.input[0].type.tensor_type.shape.dim[0].dim_param  # the caller's model is left alone
+    free = ort.InferenceSession(str(FER_ONNX), providers=["CPUExecutionProvider"])
+    crop = np.random.default_rng(0).integers(0, 256, (64, 64), dtype=np.uint8)
+    x = encoder.backbone.preprocess(crop)
+    embedding, probs = free.run(["embedding", "probs"], {"input": x})
+    out = encoder.backbone.infer(crop)
+    np.testing.assert_allclose(out.embedding, embedding[0], atol=1e-5)
+    np.testing.assert_allclose([out.emotions[k] for k in encoder.backbone.labels], probs[0], atol=1e-6)
