@@ -109,5 +109,13 @@ def encode_face_frame(t_ns: int, camera_id: str, rgb: np.ndarray, seq: int = 0, 
     return FaceFrame(t_ns=t_ns, camera_id=camera_id, width=w, height=h, jpeg=encode_jpeg(rgb, quality), seq=seq)
 
 
-def decode_face_frame(frame: FaceFrame) -> np.ndarray:
-    return decode_jpeg(frame.jpeg, frame.width, frame.height)
+def decode_face_frame(frame: FaceFrame, *, gray: bool = False) -> np.ndarray:
+    """The frame as RGB uint8 (H, W, 3), or with `gray` as its luma (H, W): a grey-input face model needs no
+    colour, and the JPEG's Y plane alone decodes in under half the time."""
+    if not gray:
+        return decode_jpeg(frame.jpeg, frame.width, frame.height)
+    luma = cv2.imdecode(np.frombuffer(frame.jpeg, np.uint8), cv2.IMREAD_GRAYSCALE)
+    if luma is None:
+        raise ImageDecodeError(f"face frame payload ({len(frame.jpeg)} bytes) is not a decodable JPEG/PNG")
+    _check_size(luma, frame.width, frame.height, "face frame")
+    return luma

@@ -191,12 +191,12 @@ class Estimator(Service):
 
     def on_face_frame(self, _key: str, frame: FaceFrame) -> None:
         try:
-            rgb = decode_face_frame(frame)
+            image = decode_face_frame(frame, gray=self.encoder.takes_gray)
         except ImageDecodeError as exc:
             self.face_errors += 1
             self.ctx.log.warning("face frame %d dropped: %s", frame.seq, exc)
             return
-        self.core.on_face(frame.t_ns, self.encoder.observe(rgb))
+        self.core.on_face(frame.t_ns, self.encoder.observe(image))
 
     def tick(self, now_ns: int) -> None:
         out = self.core.estimate(now_ns)

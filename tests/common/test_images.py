@@ -45,3 +45,20 @@ def test_face_frame_round_trip():
     msg = encode_face_frame(5, "face", color)
     assert msg.width == 64 and msg.height == 48
     assert decode_face_frame(msg).shape == (48, 64, 3)
+
+
+def test_a_face_frame_decodes_to_its_luma_for_a_grey_model():
+    import cv2
+    import msgspec
+
+    from sim.face_render import FaceParams, render_face
+
+    msg = encode_face_frame(5, "face", render_face(FaceParams(smile=0.4), (320, 240), np.random.default_rng(3)))
+    luma = decode_face_frame(msg, gray=True)
+    assert luma.shape == (240, 320) and luma.dtype == np.uint8
+    via_rgb = cv2.cvtColor(decode_face_frame(msg), cv2.COLOR_RGB2GRAY)
+    assert np.abs(luma.astype(int) - via_rgb).max() <= 1  # the JPEG's Y plane is the RGB frame's luma
+    with pytest.raises(ImageDecodeError, match="the message says 321×240"):
+        decode_face_frame(msgspec.structs.replace(msg, width=321), gray=True)
+    with pytest.raises(ImageDecodeError, match="not a decodable"):
+        decode_face_frame(msgspec.structs.replace(msg, jpeg=b"nope"), gray=True)
