@@ -1,18 +1,28 @@
 """`asa bench sim`: simulated seconds per wall-clock second of one participant's whole session (tasks 1–3 ×
 3 trials, the rests between them) in batch, with every signal and both cameras (face 10 Hz, RGB-D 15 Hz), on
 one core. The slaves follow their masters directly (the arm controller's relay, without the bus), so the
-measure is the simulator's own cost."""
+measure is the simulator's own cost.
+
+It also times the two cameras alone, mid-trial: one RGB-D frame (render and raw payload) and one face frame
+(render and JPEG) at the session's sizes. Their cost per simulated second at the benchmark's rates is a floor
+under the whole session's, so `camera_bound_realtime_factor` is the most any speed-up of the rest could reach."""
 
 from __future__ import annotations
 
 import time
 
+import numpy as np
+
+from common.images import encode_face_frame, encode_rgbd
 from common.messages import JointCommand
 from common.runtime.health import peak_rss_bytes
+from sim.face_render import render_face
 from sim.session import SessionPlan, SimSession
 
 T0_NS = 1_700_000_000_000_000_000
 MAX_SESSION_S = 3_600.0  # a session that has not ended by then is reported as such (`completed` false)
+CAMERA_SAMPLE_S = 20.0  # the cameras are timed this far into the session (the first trial, arms moving)
+CAMERA_FRAMES = 60
 
 
 def run_benchmark(simulated_s: float | None = None, physics_hz: float = 100.0) -> dict:
@@ -21,19 +31,13 @@ def run_benchmark(simulated_s: float | None = None, physics_hz: float = 100.0) -
     session = SimSession(plan, T0_NS)
     dt_ns = round(1e9 / physics_hz)
     end_ns = T0_NS + round((MAX_SESSION_S if simulated_s is None else simulated_s) * 1e9)
-    t = T0_NS
     counts: dict[str, int] = {}
     t0 = time.perf_counter()
-    while t < end_ns and not (simulated_s is None and session.done):
-        t += dt_ns
-        for pair in ("left", "right"):
-            m = session.world.masters[pair]
-            cmd = JointCommand(t_ns=t, pair=pair, role="slave", q=m.q.tolist(), gripper_m=m.gripper_m)
-            session.on_joint_command("slave", cmd)
-        for _key, msg in session.step(t):
-            counts[type(msg).__name__] = counts.get(type(msg).__name__, 0) + 1
+    t = _run(session, T0_NS, end_ns, dt_ns, until_done=simulated_s is None, counts=counts)
     wall = time.perf_counter() - t0
     simulated = (t - T0_NS) / 1e9
+    rgbd_ms, face_ms = _camera_costs_ms(plan, dt_ns)
+    camera_ms = plan.camera_hz * rgbd_ms + plan.face_hz * face_ms  # per simulated second
     return {
         "realtime_factor": round(simulated / wall, 2),
         "simulated_s": round(simulated, 2),
@@ -42,11 +46,43 @@ def run_benchmark(simulated_s: float | None = None, physics_hz: float = 100.0) -
         "completed": session.done,
         "messages": counts,
         "target_realtime_factor": 60.0,
+        "rgbd_frame_ms": round(rgbd_ms, 3),
+        "face_frame_ms": round(face_ms, 3),
+        "camera_ms_per_simulated_s": round(camera_ms, 2),
+        "camera_bound_realtime_factor": round(1e3 / camera_ms, 1),
         "peak_rss_bytes": peak_rss_bytes(),
     }
 
 
-if __name__ == "__main__":
-    import json
+def _run(session: SimSession, t: int, end_ns: int, dt_ns: int, *, until_done: bool, counts: dict[str, int]) -> int:
+    """Steps `session` from `t` to `end_ns` (or its end) with the slaves following their masters; the last t."""
+    while t < end_ns and not (until_done and session.done):
+        t += dt_ns
+        for pair in ("left", "right"):
+            m = session.world.masters[pair]
+            cmd = JointCommand(t_ns=t, pair=pair, role="slave", q=m.q.tolist(), gripper_m=m.gripper_m)
+            session.on_joint_command("slave", cmd)
+        for _key, msg in session.step(t):
+            counts[type(msg).__name__] = counts.get(type(msg).__name__, 0) + 1
+    return t
 
-    print(json.dumps(run_benchmark()))
+
+def _camera_costs_ms(plan: SessionPlan, dt_ns: int) -> tuple[float, float]:
+    """Milliseconds per RGB-D frame and per face frame, timed in a fresh session of `plan` from CAMERA_SAMPLE_S
+    in: the session steps on between frames (untimed), so the arms move from one frame to the next as they do."""
+    session = SimSession(plan, T0_NS)
+    t = _run(session, T0_NS, T0_NS + round(CAMERA_SAMPLE_S * 1e9), dt_ns, until_done=False, counts={})
+    cam, rgbd_s, face_s = session.camera, 0.0, 0.0
+    for k in range(CAMERA_FRAMES):
+        t = _run(session, t, t + round(1e9 / plan.camera_hz), dt_ns, until_done=False, counts={})
+        bodies = session.trial.bodies() if session.trial is not None else ((), ())
+        params = session.face.step(1.0 / plan.face_hz, session.state)
+        start = time.perf_counter()
+        color, depth = cam.render(session.world.state(*bodies), copy=False)
+        encode_rgbd(t, "bench", color, depth, cam.depth_scale, cam.intrinsics, color_format="rgb8", depth_raw=True)
+        rgbd_s += time.perf_counter() - start
+        start = time.perf_counter()
+        img = render_face(params, plan.face_size, rng=np.random.default_rng([plan.seed, k]))
+        encode_face_frame(t, "bench", img, k)
+        face_s += time.perf_counter() - start
+    return rgbd_s * 1e3 / CAMERA_FRAMES, face_s * 1e3 / CAMERA_FRAMES

@@ -14,3 +14,8 @@ def test_sample_of_the_session_reports_every_stream_and_the_rate():
     assert msgs["RgbdFrame"] == 30
     assert msgs["BleNotification"] > 0 and msgs["SerialBytes"] > 0
     assert figures["realtime_factor"] > 0.0 and figures["peak_rss_bytes"] > 10_000_000
+    # the cameras' own cost per simulated second: 15 RGB-D frames and 10 face frames, and the factor it bounds
+    camera_ms = 15 * figures["rgbd_frame_ms"] + 10 * figures["face_frame_ms"]
+    assert figures["rgbd_frame_ms"] > 0.0 and figures["face_frame_ms"] > 0.0
+    assert abs(figures["camera_ms_per_simulated_s"] - camera_ms) < 0.02
+    assert abs(figures["camera_bound_realtime_factor"] - 1e3 / figures["camera_ms_per_simulated_s"]) < 0.2

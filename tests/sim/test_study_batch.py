@@ -4,6 +4,8 @@ and the analysis reads what it wrote."""
 import argparse
 import json
 
+import numpy as np
+
 from services.cli import main as asa
 from services.session.survey import QUESTIONNAIRE
 from services.study.dataset import load_dataset
@@ -21,6 +23,8 @@ def test_a_two_participant_batch_study_writes_the_dataset_and_resumes(tmp_path, 
     ds = load_dataset(out)
     assert ds.participants.participant.tolist() == ["P01", "P02"] and ds.participants.group.tolist() == ["A", "B"]
     assert len(ds.trials) == 2 and len(ds.annotations) > 5 and len(ds.predictions) > 100
+    p01 = ds.predictions.t_s[ds.predictions.participant == "P01"]
+    assert abs(float(np.median(np.diff(p01))) - 0.2) < 1e-6  # the batch estimator's 5 Hz (study.BATCH_ESTIMATOR)
     assert len(ds.surveys) == 2 * len(QUESTIONNAIRE)
     assert sorted(p.name for p in (out / "baselines").glob("*.json")) == ["P01.json", "P02.json"]
     summary = json.loads((out / "study.json").read_text())
