@@ -150,7 +150,8 @@ class FaceTracker:
         if not best >= self.config.min_match:
             return None
         self.template_follows += 1
-        return round(x0 + bx / scale), round(y0 + by / scale), round(w), round(h)
+        # the window's own scale per axis (its size was rounded to whole pixels) maps the match back
+        return round(x0 + bx * (x1 - x0) / size[0]), round(y0 + by * (y1 - y0) / size[1]), round(w), round(h)
 
     def _pick(self, boxes: list[Box]) -> Box | None:
         if not boxes:
