@@ -55,7 +55,9 @@ BATCH_SIM = [
     "camera_hz=4.0", "face_hz=5.0", "physics_hz=50.0", "arm_state_hz=50.0", "signal_hz=5.0", "rest_s=2.0",
     "repeat=false",
 ]  # fmt: skip
-BATCH_ARM = ["control.rate_hz=50.0", "control.state_publish_hz=20.0", "relay.max_step_rad=0.06"]
+# ArmState on the bus at 10 Hz (the arm controller's own loop reads its arms at 50 Hz): in the study only the
+# coordinator's lingering rule reads it, which counts seconds
+BATCH_ARM = ["control.rate_hz=50.0", "control.state_publish_hz=10.0", "relay.max_step_rad=0.06"]
 # The estimate at 5 Hz: the study matches each annotation to the nearest prediction within seconds (3 s by
 # default), and the trigger's hold (1 s) and gap limit (0.5 s) are times, not estimate counts; the face window
 # (2 s at 5 Hz) and the signal windows (2 s, 10 s) are the same at any estimate rate.
