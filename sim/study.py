@@ -536,7 +536,7 @@ def run_benchmark(participants: int = 2, tasks: str = "1,2,3", trials: int = 1, 
     """`asa bench study`: `wall_s` is the wall time of the full study (30 participants × 3 tasks × 3 trials) on
     this machine's cores. By default it is extrapolated from a small batch study timed end to end (its own wall
     time is `sample_wall_s`), from the simulated seconds per core-second; with `full` (`asa bench study
-    --full-study`, ~20 min) the whole study runs and is measured. Then the analysis on it is timed.
+    --full-study`, ~15 min) the whole study runs and is measured. Then the analysis on it is timed.
     Every task is in the sample: their trials differ in length and cost (task 1 alone ran faster per simulated
     second than the mix, and task 3 slower when it never completed)."""
     import tempfile

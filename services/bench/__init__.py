@@ -104,7 +104,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("names", nargs="*", metavar="NAME", help=f"benchmarks to run (default: all of {names})")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument(
-        "--full-study", action="store_true", help="study: run and time the whole 30-participant study (~20 min)"
+        "--full-study", action="store_true", help="study: run and time the whole 30-participant study (~15 min)"
     )
 
 
