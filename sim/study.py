@@ -4,7 +4,8 @@ in-process bus with every service's real core, writing the study dataset layout 
 Each participant runs on its own in-process network under a virtual clock (`sim.stack`); participants run in
 parallel across cores (spawned processes) and each one's results land in `OUT/parts/<participant>/` first,
 so an interrupted study resumes where it stopped. The merged dataset (participants, trials, annotations,
-predictions CSVs and `windows.npz` for `asa train --data OUT`) goes to OUT.
+predictions CSVs and `windows.npz` for `asa train --data OUT`) goes to OUT, and the full report (`asa analyze
+report OUT`: proportions, surveys, estimation, figures, report.md/.html) to OUT/analysis unless `--no-report`.
 """
 
 from __future__ import annotations
@@ -466,6 +467,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a neutral-state baseline at rest before the first trial (s; 0 = none)",
     )
     parser.add_argument(
+        "--no-report",
+        dest="report",
+        action="store_false",
+        help="write the dataset only (the report, `asa analyze report OUT`, goes to OUT/analysis by default)",
+    )
+    parser.add_argument(
         "--traits",
         type=Path,
         default=None,
@@ -526,7 +533,19 @@ def run(args: argparse.Namespace) -> int:
     (args.out / "study.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(f"asa sim study: ran {done} participants in {summary['wall_s']} s; dataset in {args.out}")
     print(json.dumps(summary))
-    return 0 if summary["participants"] else 1
+    if not summary["participants"]:
+        return 1
+    return write_report(args.out) if getattr(args, "report", True) else 0
+
+
+def write_report(out: Path) -> int:
+    """The study's full report (`asa analyze report OUT`, default options) in OUT/analysis; its exit status."""
+    from services.study import estimation
+    from services.study.cli import run_report
+
+    options = argparse.Namespace(study_dir=out, out=None, tolerance_s=estimation.DEFAULT_TOLERANCE_S, merge=[],
+                                 choices=[], group=[])  # fmt: skip
+    return run_report(options)
 
 
 FULL_STUDY = (30, "1,2,3", 3)  # participants, tasks, trials per task: the paper's study
@@ -536,7 +555,8 @@ def run_benchmark(participants: int = 2, tasks: str = "1,2,3", trials: int = 1, 
     """`asa bench study`: `wall_s` is the wall time of the full study (30 participants × 3 tasks × 3 trials) on
     this machine's cores. By default it is extrapolated from a small batch study timed end to end (its own wall
     time is `sample_wall_s`), from the simulated seconds per core-second; with `full` (`asa bench study
-    --full-study`, ~15 min) the whole study runs and is measured. Then the analysis on it is timed.
+    --full-study`, ~15 min) the whole study runs and is measured. Then the analysis on it is timed: the full
+    report, figures included (`analysis_s`).
     Every task is in the sample: their trials differ in length and cost (task 1 alone ran faster per simulated
     second than the mix, and task 3 slower when it never completed)."""
     import tempfile
@@ -544,22 +564,17 @@ def run_benchmark(participants: int = 2, tasks: str = "1,2,3", trials: int = 1, 
     if full:
         participants, tasks, trials = FULL_STUDY
 
-    from services.study.dataset import load_dataset
-    from services.study.estimation import evaluate_methods
-    from services.study.proportions import state_proportions
-
     with tempfile.TemporaryDirectory() as tmp:
         args = argparse.Namespace(participants=participants, seed=1, out=Path(tmp), tasks=tasks, trials=trials,
-                                  jobs=max(1, multiprocessing.cpu_count()))  # fmt: skip
+                                  jobs=max(1, multiprocessing.cpu_count()), report=False)  # fmt: skip
         t0 = time.perf_counter()
         if run(args) != 0:
             raise RuntimeError("asa bench study: the batch study failed (its errors are printed above)")
         wall = time.perf_counter() - t0
         summary = json.loads((Path(tmp) / "study.json").read_text())
         t1 = time.perf_counter()
-        ds = load_dataset(Path(tmp))
-        state_proportions(ds)
-        evaluate_methods(ds)
+        if write_report(Path(tmp)) != 0:
+            raise RuntimeError("asa bench study: the report on the batch study failed (its errors are printed above)")
         analysis = time.perf_counter() - t1
     # a few participants of unequal length leave a core idle at the end, which 30 of them, shared out as each
     # one ends, hardly do: the full study's rate is each participant's own rate on a core times the cores

@@ -29,6 +29,8 @@ def test_a_two_participant_batch_study_writes_the_dataset_and_resumes(tmp_path, 
     assert sorted(p.name for p in (out / "baselines").glob("*.json")) == ["P01.json", "P02.json"]
     summary = json.loads((out / "study.json").read_text())
     assert summary["participants"] == 2 and summary["windows"] > 100
+    assert json.loads((out / "analysis" / "proportions.json").read_text())["groups"].keys() == {"A", "B"}
+    assert (out / "analysis" / "report.md").exists() and (out / "analysis" / "fig_state_proportions.png").exists()
 
     capsys.readouterr()
     assert study.run(_args(out)) == 0  # everything is there: nothing runs again
