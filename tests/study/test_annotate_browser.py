@@ -63,10 +63,11 @@ def test_a_recorded_session_is_flagged_at_its_assist_episode_and_the_estimators_
 class Annotate:
     """`asa annotate` as the participant's machine runs it, in a subprocess."""
 
-    def __init__(self, recording: Path, out: Path):
+    def __init__(self, recording: Path, out: Path, *, sigint_ignored: bool = False):
         argv = [sys.executable, "-m", "services.cli", "annotate", str(recording), "--out", str(out),
                 "--no-browser", "--min-spacing", SPACING]  # fmt: skip
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        ignore = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_ignored else None
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=ignore)
         line = self.proc.stdout.readline()
         found = re.search(r"open (http://127\.0\.0\.1:\d+/)", line)
         assert found, f"no address in {line!r}; stderr: {self.proc.stderr.read() if self.proc.poll() else ''}"
@@ -98,6 +99,16 @@ def _open(context, url: str):
 def _rows(out: Path) -> list[tuple[float, str]]:
     table, _ = load_table(out / Annotations.FILE, Annotations)
     return [(r.t_s, r.state) for r in table.rows()]
+
+
+def test_ctrl_c_stops_a_review_started_with_sigint_ignored(recording, tmp_path, cleanup):
+    """A parent that ignores SIGINT (a test runner, a shell's background job) passes that on across exec; the
+    review still stops on Ctrl-C and says how many moments were answered."""
+    review = Annotate(recording, tmp_path / "study", sigint_ignored=True)
+    cleanup.append(review)
+    review.proc.send_signal(signal.SIGINT)
+    code, out = review.wait()
+    assert code == 0 and "of" in out and "answered" in out
 
 
 @needs_browser

@@ -7,6 +7,7 @@ unreadable recording, one without trials, a review state of another recording, o
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import webbrowser
 from pathlib import Path
@@ -73,8 +74,13 @@ def run(args: argparse.Namespace) -> int:
     sys.stdout.flush()
     if not args.no_browser:
         webbrowser.open(server.url)
+    # Ctrl-C stops the review even when this process was started with SIGINT ignored (a parent that ignores it
+    # passes that on across exec, and Python then installs no handler); the wait wakes twice a second, so the
+    # handler runs whichever thread the signal reached
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        server.finished.wait()
+        while not server.finished.wait(0.5):
+            pass
     except KeyboardInterrupt:
         pass
     finally:
