@@ -542,10 +542,15 @@ def write_report(out: Path) -> int:
     """The study's full report (`asa analyze report OUT`, default options) in OUT/analysis; its exit status."""
     from services.study import estimation
     from services.study.cli import run_report
+    from services.study.tables import DatasetError
 
     options = argparse.Namespace(study_dir=out, out=None, tolerance_s=estimation.DEFAULT_TOLERANCE_S, merge=[],
                                  choices=[], group=[])  # fmt: skip
-    return run_report(options)
+    try:
+        return run_report(options)
+    except DatasetError as exc:  # e.g. a study too short for any self-annotation: the dataset stays
+        print(f"asa sim study: the dataset is in {out}, but no report: {exc}", file=sys.stderr)
+        return 1
 
 
 FULL_STUDY = (30, "1,2,3", 3)  # participants, tasks, trials per task: the paper's study

@@ -91,3 +91,21 @@ def test_the_cli_refuses_impossible_study_sizes_tasks_and_baselines(tmp_path, ca
             asa(["sim", "study", "--out", str(tmp_path / "study"), flag, value])
         assert exit_.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "study").exists()
+
+
+def test_a_study_without_annotations_keeps_its_dataset_and_says_why_there_is_no_report(tmp_path, capsys):
+    from services.study.dataset import StudyDataset, write_dataset
+    from services.study.tables import ParticipantRow, TrialRow
+
+    dataset = StudyDataset.from_rows(
+        participants=[ParticipantRow("P01", "A")],
+        trials=[TrialRow("P01", "A", 1, 1, 10.0, 1.0)],
+        annotations=[],
+        predictions=[],
+        surveys=[],
+    )
+    write_dataset(tmp_path, dataset)
+    assert study.write_report(tmp_path) == 1
+    err = capsys.readouterr().err
+    assert "no report" in err and "annotations.csv has no rows" in err
+    assert (tmp_path / "trials.csv").exists() and not (tmp_path / "analysis" / "report.md").exists()
