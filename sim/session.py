@@ -449,7 +449,7 @@ class SimSession:
         out: list[Output] = []
         if self._due("arm", self.plan.arm_state_hz, t_ns):
             for pair, role, arm, key in self._arm_links:
-                out.append((key, arm.reading().as_arm_state(t_ns, pair, role)))
+                out.append((key, arm.arm_state(t_ns, pair, role)))
         if self._due("signal", self.plan.signal_hz, t_ns):
             out += self._signals(t_ns)
         if self._due("hr", 1.0, t_ns) and self.drive is not None:

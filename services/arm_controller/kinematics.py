@@ -128,9 +128,9 @@ class ArmKinematics:
         return lo, hi
 
     def fk(self, q: np.ndarray) -> np.ndarray:
-        """4×4 TCP pose for joint angles `q`."""
-        pin.framesForwardKinematics(self._model, self._data, self._checked_q(q))
-        return self._data.oMf[self._tcp].homogeneous
+        """4×4 TCP pose for joint angles `q` (the joints and the TCP frame only: the simulator asks every step)."""
+        pin.forwardKinematics(self._model, self._data, self._checked_q(q))
+        return pin.updateFramePlacement(self._model, self._data, self._tcp).homogeneous
 
     def link_positions(self, q: np.ndarray) -> np.ndarray:
         """Origins of every link frame and the TCP (rows in the order of `link_names`), k×3."""
@@ -261,6 +261,6 @@ class ArmKinematics:
 
     def _checked_q(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
-        if q.shape != (N_JOINTS,) or not np.all(np.isfinite(q)):
+        if q.shape != (N_JOINTS,) or not np.isfinite(q).all():
             raise ValueError(f"joint angles must be {N_JOINTS} finite values (rad), got {q!r}")
         return q

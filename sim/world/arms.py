@@ -86,6 +86,14 @@ class _ServoedArm:
     def errors(self) -> list[str]:
         raise NotImplementedError
 
+    def arm_state(self, t_ns: int, pair: Pair, role: Literal["master", "slave"]) -> ArmState:
+        """`reading().as_arm_state(...)` without the reading in between (each arm, every step of a session)."""
+        joints = self._joints
+        return ArmState(
+            t_ns=t_ns, pair=pair, role=role, q=joints.q.tolist(), dq=joints.dq.tolist(), gripper_m=self.gripper_m,
+            mode=self.mode, enabled=self.enabled, errors=self.errors,
+        )  # fmt: skip
+
     def reading(self) -> ArmReading:
         return ArmReading(
             tuple(self._joints.q.tolist()),

@@ -185,6 +185,20 @@ def test_reading_becomes_an_arm_state_message(world_template):
     assert msg.q == list(CONFIG.home_q) and msg.mode == "position" and msg.enabled
 
 
+def test_an_arm_state_built_directly_is_the_readings_message(world_template):
+    world = fresh_world(world_template)
+    slave, master = world.slaves["left"], world.masters["right"]
+    slave.command(np.full(6, 9.0), 0.03)  # outside the limits: clamped, and far from the target (tracking error)
+    master.request_mode("motion")
+    for _ in range(20):
+        world.step(0.01)
+    master.command(READY)
+    world.step(0.01)
+    for arm, pair, role in ((slave, "left", "slave"), (master, "right", "master")):
+        assert arm.arm_state(7, pair, role) == arm.reading().as_arm_state(7, pair, role)
+    assert slave.arm_state(7, "left", "slave").errors  # the case with errors was covered
+
+
 def test_tcp_in_the_base_frame_matches_forward_kinematics(world_template):
     world = fresh_world(world_template)
     for pair in ("left", "right"):
