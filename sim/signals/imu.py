@@ -11,10 +11,8 @@ noise and is quantised like the device's output.
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from itertools import islice
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -103,18 +101,23 @@ class ForearmTrack:
     def __init__(self, period_ns: int = 20_000_000, maxlen: int = 64) -> None:
         self._period = period_ns
         # per pose k: time, orientation, and over the interval (k−1, k) its body-frame turn (rotation vector),
-        # its mean world angular velocity, and the sensor's acceleration at pose k−1 (zeros where undefined)
-        self._t: deque[int] = deque(maxlen=maxlen)
-        self._R: deque[np.ndarray] = deque(maxlen=maxlen)
-        self._phi: deque[np.ndarray] = deque(maxlen=maxlen)
-        self._omega: deque[np.ndarray] = deque(maxlen=maxlen)
-        self._acc: deque[np.ndarray] = deque(maxlen=maxlen)
+        # its mean world angular velocity, and the sensor's acceleration at pose k−1 (zeros where undefined);
+        # the last `maxlen` of them, kept at the front of buffers twice that long so that the poses a call
+        # reads are one contiguous slice (no copies)
+        self._maxlen = maxlen
+        self._n = 0
+        self._t_ns: list[int] = []  # exact times (ns) of the kept poses, for `due`
+        self._t = np.empty(2 * maxlen)
+        self._R = np.empty((2 * maxlen, 3, 3))
+        self._phi = np.empty((2 * maxlen, 3))
+        self._omega = np.empty((2 * maxlen, 3))
+        self._acc = np.empty((2 * maxlen, 3))
         self._v = np.zeros(3)
         self._p = np.zeros(3)
 
     def due(self, t_ns: int) -> bool:
         """Whether a pose at `t_ns` would be kept (one per period is plenty for forearm motion)."""
-        return not self._t or t_ns - self._t[-1] >= self._period
+        return not self._t_ns or t_ns - self._t_ns[-1] >= self._period
 
     def add(self, t_ns: int, T: np.ndarray) -> None:
         """A 4×4 pose at `t_ns`; ignored unless `due`."""
@@ -122,36 +125,44 @@ class ForearmTrack:
             return
         R, p = T[:3, :3].copy(), T[:3, 3].copy()
         phi = omega = acc = np.zeros(3)
-        if self._t:
-            dt = (t_ns - self._t[-1]) / 1e9
-            phi = _log_so3(self._R[-1].T @ R)
-            omega = self._R[-1] @ phi / dt
+        n = self._n
+        if n:
+            dt = (t_ns - self._t_ns[-1]) / 1e9
+            phi = _log_so3(self._R[n - 1].T @ R)
+            omega = self._R[n - 1] @ phi / dt
             v = (p - self._p) / dt
-            if len(self._t) > 1:
-                acc = (v - self._v) / ((t_ns - self._t[-2]) / 2e9)
+            if n > 1:
+                acc = (v - self._v) / ((t_ns - self._t_ns[-2]) / 2e9)
             self._v = v
         self._p = p
-        for store, value in ((self._t, t_ns), (self._R, R), (self._phi, phi), (self._omega, omega), (self._acc, acc)):
-            store.append(value)
+        if n == len(self._t):  # full: the newest maxlen − 1 go to the front
+            keep = self._maxlen - 1
+            for store in (self._t, self._R, self._phi, self._omega, self._acc):
+                store[:keep] = store[n - keep : n]
+            n = keep
+        self._t[n], self._R[n], self._phi[n], self._omega[n], self._acc[n] = t_ns, R, phi, omega, acc
+        self._n = n + 1
+        self._t_ns = [*self._t_ns[-1:], t_ns]
 
     def __call__(self, t_ns: np.ndarray) -> ForearmState:
-        times = np.asarray(self._t, dtype=np.float64)
+        n = self._n
+        times = self._t[:n]
         tq = np.clip(np.asarray(t_ns, dtype=np.float64), times[0], times[-1])
-        n = len(tq)
-        if len(times) < 3:
-            return ForearmState(np.broadcast_to(self._R[-1], (n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
+        if n < 3:
+            return ForearmState(np.broadcast_to(self._R[n - 1], (len(tq), 3, 3)), np.zeros((len(tq), 3)),
+                                np.zeros((len(tq), 3)))  # fmt: skip
         # two poses before the earliest asked time bound every interpolation below
         k0 = max(0, int(np.searchsorted(times, tq.min(), "right")) - 3)
         times = times[k0:]
-        R = np.array(list(islice(self._R, k0, None)))
-        phi = np.array(list(islice(self._phi, k0 + 1, None)))
+        R = self._R[k0:n]
+        phi = self._phi[k0 + 1 : n]
         j = np.minimum(np.searchsorted(times, tq, "right") - 1, len(times) - 2)
         s = (tq - times[j]) / (times[j + 1] - times[j])
         rotation = R[j] @ _exp_so3(s[:, None] * phi[j])
         mid = (times[1:] + times[:-1]) / 2
-        omega_world = np.array(list(islice(self._omega, k0 + 1, None)))
+        omega_world = self._omega[k0 + 1 : n]
         omega = np.column_stack([np.interp(tq, mid, omega_world[:, k]) for k in range(3)])
-        a = np.array(list(islice(self._acc, k0 + 2, None)))
+        a = self._acc[k0 + 2 : n]
         acc = np.column_stack([np.interp(tq, times[1:-1], a[:, k]) for k in range(3)])
         return ForearmState(rotation, _inverse_apply(rotation, omega), acc)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
@@ -96,6 +98,30 @@ def test_same_seed_gives_identical_samples():
     for kind in a:
         np.testing.assert_array_equal(a[kind][0], b[kind][0])
         np.testing.assert_array_equal(a[kind][1], b[kind][1])
+
+
+def _spinning_pose(k: int) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec([0.01 * k, 0.4 * np.sin(k / 7.0), 0.02 * k]).as_matrix()
+    T[:3, 3] = [0.1 * np.sin(k / 9.0), 0.002 * k, 0.05 * np.cos(k / 5.0)]
+    return T
+
+
+def test_a_long_running_track_answers_recent_times_as_one_that_saw_only_the_recent_poses():
+    # 1,000 poses wrap the track's buffers (twice maxlen) many times; what it says about its last poses depends
+    # only on them, so a track fed just the last 12 must give the very same numbers
+    period = 20_000_000
+    long, short = ForearmTrack(period, maxlen=16), ForearmTrack(period, maxlen=16)
+    for k in range(1_000):
+        long.add(k * period, _spinning_pose(k))
+        if k >= 988:
+            short.add(k * period, _spinning_pose(k))
+    tq = np.linspace(996 * period, 999 * period, 13).astype(np.int64)
+    for a, b in zip(dataclasses.astuple(long(tq)), dataclasses.astuple(short(tq)), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # and poses inside a period are not kept
+    long.add(999 * period + period // 2, np.eye(4))
+    np.testing.assert_array_equal(long(tq).rotation, short(tq).rotation)
 
 
 def test_too_few_poses_are_refused():
