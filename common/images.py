@@ -15,10 +15,18 @@ class ImageDecodeError(ValueError):
     """An image payload that cannot be decoded into the size its message states."""
 
 
-def encode_jpeg(rgb: np.ndarray, quality: int = 90) -> bytes:
-    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+def encode_jpeg(image: np.ndarray, quality: int = 90) -> bytes:
+    """RGB uint8 (H, W, 3) → a colour JPEG; grey uint8 (H, W) → a one-channel JPEG (a monochrome camera's:
+    it decodes to the same luma as the colour JPEG of that grey as RGB, in two thirds of the encoding time)."""
+    if image.ndim == 2:
+        bgr = image
+    elif image.ndim == 3 and image.shape[2] == 3:
+        bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    else:
+        raise ValueError(f"JPEG encoding takes RGB (H, W, 3) or grey (H, W) images, got shape {image.shape}")
+    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
-        raise ValueError(f"JPEG encoding failed for an image of shape {rgb.shape}")
+        raise ValueError(f"JPEG encoding failed for an image of shape {image.shape}")
     return buf.tobytes()
 
 
@@ -104,9 +112,10 @@ def decode_rgbd(frame: RgbdFrame) -> tuple[np.ndarray, np.ndarray]:
     return color, depth
 
 
-def encode_face_frame(t_ns: int, camera_id: str, rgb: np.ndarray, seq: int = 0, quality: int = 85) -> FaceFrame:
-    h, w = rgb.shape[:2]
-    return FaceFrame(t_ns=t_ns, camera_id=camera_id, width=w, height=h, jpeg=encode_jpeg(rgb, quality), seq=seq)
+def encode_face_frame(t_ns: int, camera_id: str, image: np.ndarray, seq: int = 0, quality: int = 85) -> FaceFrame:
+    """A FaceFrame of an RGB (H, W, 3) or grey (H, W) image (see `encode_jpeg`)."""
+    h, w = image.shape[:2]
+    return FaceFrame(t_ns=t_ns, camera_id=camera_id, width=w, height=h, jpeg=encode_jpeg(image, quality), seq=seq)
 
 
 def decode_face_frame(frame: FaceFrame, *, gray: bool = False) -> np.ndarray:

@@ -82,7 +82,7 @@ def _camera_costs_ms(plan: SessionPlan, dt_ns: int) -> tuple[float, float]:
         encode_rgbd(t, "bench", color, depth, cam.depth_scale, cam.intrinsics, color_format="rgb8", depth_raw=True)
         rgbd_s += time.perf_counter() - start
         start = time.perf_counter()
-        img = render_face(params, plan.face_size, rng=np.random.default_rng([plan.seed, k]))
+        img = render_face(params, plan.face_size, rng=np.random.default_rng([plan.seed, k]), gray=True)
         encode_face_frame(t, "bench", img, k)
         face_s += time.perf_counter() - start
     return rgbd_s * 1e3 / CAMERA_FRAMES, face_s * 1e3 / CAMERA_FRAMES

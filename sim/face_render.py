@@ -143,11 +143,16 @@ def _place(frame: np.ndarray, patch: np.ndarray, cx: float, cy: float) -> None:
 
 
 def render_face(
-    params: FaceParams, size: tuple[int, int] = (640, 480), rng: np.random.Generator | None = None
+    params: FaceParams,
+    size: tuple[int, int] = (640, 480),
+    rng: np.random.Generator | None = None,
+    *,
+    gray: bool = False,
 ) -> np.ndarray:
-    """An (H, W, 3) uint8 RGB frame of the synthetic face; `size` is (width, height), the face and head offsets
-    scale with the width (from 640 px). With `rng`, mild sensor noise is added (deterministic for a given seed);
-    without it the frame is a pure function of `params`."""
+    """An (H, W, 3) uint8 RGB frame of the synthetic face, or with `gray` its (H, W) grey (the face is grey: the
+    same pixels); `size` is (width, height), the face and head offsets scale with the width (from 640 px).
+    With `rng`, mild sensor noise is added (deterministic for a given seed); without it the frame is a pure
+    function of `params`."""
     width, height = size
     scale = width / REFERENCE_WIDTH
     patch = _base_patch().copy()
@@ -165,20 +170,22 @@ def render_face(
         patch = cv2.warpAffine(patch, rot, (n, n), flags=cv2.INTER_LINEAR, borderValue=BACKGROUND)
     frame = _background((width, height)).copy()
     _place(frame, patch, width / 2 + scale * params.head_dx, height / 2 + scale * params.head_dy)
-    return _sensed(frame, rng)
+    return _sensed(frame, rng, gray)
 
 
-def render_no_face(size: tuple[int, int] = (640, 480), rng: np.random.Generator | None = None) -> np.ndarray:
+def render_no_face(
+    size: tuple[int, int] = (640, 480), rng: np.random.Generator | None = None, *, gray: bool = False
+) -> np.ndarray:
     """A frame of the face camera with nobody in view (the operator turned away or left): its background and,
     with `rng`, the same sensor noise as `render_face`."""
-    return _sensed(_background(size).copy(), rng)
+    return _sensed(_background(size).copy(), rng, gray)
 
 
-def _sensed(frame: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+def _sensed(frame: np.ndarray, rng: np.random.Generator | None, gray: bool) -> np.ndarray:
     height, width = frame.shape
     if rng is not None:
         plus, minus = _noise((width, height))
         ox, oy = (int(v) for v in rng.integers(0, NOISE_PAD, size=2))
         frame = cv2.add(frame, plus[oy : oy + height, ox : ox + width])
         frame = cv2.subtract(frame, minus[oy : oy + height, ox : ox + width])
-    return cv2.cvtColor(frame, cv2.COLOR_GRAY2RGB)
+    return frame if gray else cv2.cvtColor(frame, cv2.COLOR_GRAY2RGB)

@@ -463,10 +463,11 @@ class SimSession:
         if self._due("face", self.plan.face_hz, t_ns):
             params = self.face.step(1.0 / self.plan.face_hz, self.state)
             rng = np.random.default_rng([self.plan.seed, self._seq])
+            # the synthetic face is grey: a one-channel JPEG, whose luma and RGB decodes are the colour one's
             if self._fault("face") == "lost":  # the camera streams on; nobody is in its view
-                img = render_no_face(self.plan.face_size, rng=rng)
+                img = render_no_face(self.plan.face_size, rng=rng, gray=True)
             else:
-                img = render_face(params, self.plan.face_size, rng=rng)
+                img = render_face(params, self.plan.face_size, rng=rng, gray=True)
             self._seq += 1
             out.append((keys.sim_face_camera(site), encode_face_frame(t_ns, "sim-face", img, self._seq)))
         return out

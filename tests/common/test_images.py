@@ -62,3 +62,26 @@ def test_a_face_frame_decodes_to_its_luma_for_a_grey_model():
         decode_face_frame(msgspec.structs.replace(msg, width=321), gray=True)
     with pytest.raises(ImageDecodeError, match="not a decodable"):
         decode_face_frame(msgspec.structs.replace(msg, jpeg=b"nope"), gray=True)
+
+
+def test_a_grey_face_frame_is_a_one_channel_jpeg_that_decodes_as_the_colour_one_does():
+    import cv2
+
+    from sim.face_render import FaceParams, render_face, render_no_face
+
+    frames = [
+        render_face(FaceParams(smile=s, tilt_deg=t, head_dx=dx), (320, 240), np.random.default_rng(k), gray=True)
+        for k, (s, t, dx) in enumerate([(0.0, 0.0, 0.0), (0.8, 6.0, 20.0), (-0.5, -3.0, -35.0)])
+    ]
+    frames.append(render_no_face((320, 240), np.random.default_rng(9), gray=True))
+    for k, grey in enumerate(frames):
+        as_grey = encode_face_frame(5, "face", grey, k)
+        as_rgb = encode_face_frame(5, "face", cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB), k)
+        assert (as_grey.width, as_grey.height) == (320, 240)
+        header = cv2.imdecode(np.frombuffer(as_grey.jpeg, np.uint8), cv2.IMREAD_UNCHANGED)
+        assert header.ndim == 2  # one channel on the wire
+        # the luma a grey model reads and the RGB HSEmotion reads are the colour JPEG's, pixel for pixel
+        np.testing.assert_array_equal(decode_face_frame(as_grey, gray=True), decode_face_frame(as_rgb, gray=True))
+        np.testing.assert_array_equal(decode_face_frame(as_grey), decode_face_frame(as_rgb))
+    with pytest.raises(ValueError, match=r"RGB \(H, W, 3\) or grey \(H, W\)"):
+        encode_face_frame(5, "face", np.zeros((240, 320, 4), np.uint8))

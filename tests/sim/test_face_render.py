@@ -62,3 +62,16 @@ def test_closed_eyes_and_gaze_change_the_eye_region() -> None:
     for p in (FaceParams(eye_open=0.0), FaceParams(gaze_x=1.0)):
         rows = _diff_rows(base, render_face(p))
         assert rows.size and rows.min() > 170 and rows.max() < 240
+
+
+def test_the_grey_frame_is_the_rgb_frames_channel() -> None:
+    from sim.face_render import render_no_face
+
+    p = FaceParams(smile=0.6, tilt_deg=-5, brow_inner=-0.4)
+    rgb = render_face(p, (320, 240), rng=np.random.default_rng(4))
+    grey = render_face(p, (320, 240), rng=np.random.default_rng(4), gray=True)
+    assert grey.shape == (240, 320) and grey.dtype == np.uint8
+    for c in range(3):
+        np.testing.assert_array_equal(rgb[..., c], grey)
+    no_face = render_no_face((320, 240), np.random.default_rng(4))
+    np.testing.assert_array_equal(no_face[..., 1], render_no_face((320, 240), np.random.default_rng(4), gray=True))
