@@ -5,10 +5,15 @@ measure is the simulator's own cost.
 
 It also times the two cameras alone, mid-trial: one RGB-D frame (render and raw payload) and one face frame
 (render and JPEG) at the session's sizes. Their cost per simulated second at the benchmark's rates is a floor
-under the whole session's, so `camera_bound_realtime_factor` is the most any speed-up of the rest could reach."""
+under the whole session's, so `camera_bound_realtime_factor` is the most any speed-up of the rest could reach.
+And it runs the same session again with no output at all (no cameras, signals or arm states): the world, the
+operator and the task rules stepping at the physics rate. The streams do not act back on the session here, so
+it is the same session; its cost (`world_ms_per_simulated_s`) is the other floor, `world_bound_realtime_factor`
+what the simulator would reach if every stream were free."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -38,6 +43,10 @@ def run_benchmark(simulated_s: float | None = None, physics_hz: float = 100.0) -
     simulated = (t - T0_NS) / 1e9
     rgbd_ms, face_ms = _camera_costs_ms(plan, dt_ns)
     camera_ms = plan.camera_hz * rgbd_ms + plan.face_hz * face_ms  # per simulated second
+    quiet = dataclasses.replace(plan, camera_hz=0.0, face_hz=0.0, signal_hz=0.0, arm_state_hz=0.0)
+    start = time.perf_counter()
+    t_quiet = _run(SimSession(quiet, T0_NS), T0_NS, t, dt_ns, until_done=simulated_s is None, counts={})
+    world_ms = (time.perf_counter() - start) * 1e3 / max((t_quiet - T0_NS) / 1e9, 1e-9)
     return {
         "realtime_factor": round(simulated / wall, 2),
         "simulated_s": round(simulated, 2),
@@ -50,6 +59,11 @@ def run_benchmark(simulated_s: float | None = None, physics_hz: float = 100.0) -
         "face_frame_ms": round(face_ms, 3),
         "camera_ms_per_simulated_s": round(camera_ms, 2),
         "camera_bound_realtime_factor": round(1e3 / camera_ms, 1),
+        "world_simulated_s": round((t_quiet - T0_NS) / 1e9, 2),
+        "world_ms_per_simulated_s": round(world_ms, 2),
+        "world_bound_realtime_factor": round(1e3 / world_ms, 1),
+        "ms_per_simulated_s": round(wall * 1e3 / simulated, 2),
+        "streams_ms_per_simulated_s": round(wall * 1e3 / simulated - world_ms, 2),
         "peak_rss_bytes": peak_rss_bytes(),
     }
 

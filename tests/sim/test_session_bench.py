@@ -19,3 +19,10 @@ def test_sample_of_the_session_reports_every_stream_and_the_rate():
     assert figures["rgbd_frame_ms"] > 0.0 and figures["face_frame_ms"] > 0.0
     assert abs(figures["camera_ms_per_simulated_s"] - camera_ms) < 0.02
     assert abs(figures["camera_bound_realtime_factor"] - 1e3 / figures["camera_ms_per_simulated_s"]) < 0.2
+    # the same span again with every stream off: the world, the operator and the rules alone
+    assert figures["world_simulated_s"] == 2.0
+    assert figures["world_ms_per_simulated_s"] > 0.0
+    assert abs(figures["world_bound_realtime_factor"] - 1e3 / figures["world_ms_per_simulated_s"]) < 0.2
+    total_ms = figures["ms_per_simulated_s"]
+    assert abs(total_ms - 1e3 * figures["wall_s"] / figures["simulated_s"]) < 3.0  # wall_s is rounded to 10 ms
+    assert abs(figures["streams_ms_per_simulated_s"] - (total_ms - figures["world_ms_per_simulated_s"])) < 0.02
