@@ -206,7 +206,7 @@ def key_table(site: str = "<site>") -> list[tuple[str, str, str]]:
         (sim_arm_target(s, "PAIR", "ROLE"), "JointCommand (to the simulated arm)", "arm_controller (sim backend)"),
         (sim_ble(s, "DEVICE", "DIRECTION"), "BleNotification / BleWrite", "sim / sensor_hub (sim BLE)"),
         (sim_serial(s, "DEVICE"), "SerialBytes (LD6002 UART)", "sim"),
-        (sim_face_camera(s), "FaceFrame (simulated face camera)", "sim"),
+        (sim_face_camera(s), "FaceFrame (simulated face camera, one-channel JPEG: the synthetic face is grey)", "sim"),
         (sim_rgbd_camera(s, "CAMERA"), "RgbdFrame (simulated overhead camera)", "sim"),
     ]
     return [(k.replace("SITE", site), m, p) for k, m, p in rows]
