@@ -66,6 +66,13 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "slaves following masters",
     ),
     Benchmark(
+        "sim-instructions",
+        "sim.bench_instructions:run_benchmark",
+        {},
+        baseline="callgrind instruction counts of 3 s of the sim benchmark's session, each stream on and off "
+        "(deterministic: compare two trees with PYTHONPATH=TREE)",
+    ),
+    Benchmark(
         "study",
         "sim.study:run_benchmark",
         {"wall_s": ("<=", 900.0)},
