@@ -149,8 +149,8 @@ class ForearmTrack:
         times = self._t[:n]
         tq = np.clip(np.asarray(t_ns, dtype=np.float64), times[0], times[-1])
         if n < 3:
-            return ForearmState(np.broadcast_to(self._R[n - 1], (len(tq), 3, 3)), np.zeros((len(tq), 3)),
-                                np.zeros((len(tq), 3)))  # fmt: skip
+            held = self._R[n - 1].copy()  # not a view of the buffer, which later poses overwrite
+            return ForearmState(np.broadcast_to(held, (len(tq), 3, 3)), np.zeros((len(tq), 3)), np.zeros((len(tq), 3)))
         # two poses before the earliest asked time bound every interpolation below
         k0 = max(0, int(np.searchsorted(times, tq.min(), "right")) - 3)
         times = times[k0:]
