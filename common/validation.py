@@ -48,6 +48,12 @@ def _floats(value: object, path: str) -> Iterator[tuple[str, float]]:
             yield from _floats(item, f"{path}[{k!r}]")
 
 
+def all_finite(values: Any) -> bool:
+    """Whether every entry of a small array is finite: a joint vector checked at every servo step, where
+    Python's floats answer in a quarter of the time numpy's reduction takes on six entries (~0.5 µs, ~2 µs)."""
+    return all(map(math.isfinite, values.tolist()))
+
+
 def non_finite(msg: Message) -> str | None:
     for path, x in _floats(msg, type(msg).__name__):
         if not math.isfinite(x):

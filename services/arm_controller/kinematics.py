@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 import models.piper as piper
+from common.validation import all_finite
 from services.arm_controller.top_down_ik import DlsSettings, solve_top_down, tool_yaw
 from services.arm_controller.workspace import BaseKeepOut
 
@@ -261,6 +262,6 @@ class ArmKinematics:
 
     def _checked_q(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
-        if q.shape != (N_JOINTS,) or not np.isfinite(q).all():
+        if q.shape != (N_JOINTS,) or not all_finite(q):
             raise ValueError(f"joint angles must be {N_JOINTS} finite values (rad), got {q!r}")
         return q

@@ -12,6 +12,7 @@ from typing import Literal
 import numpy as np
 
 from common.messages import ArmState
+from common.validation import all_finite
 from sim.world.config import GRIPPER_MAX_M, MasterServoConfig, Pair, ServoConfig
 from sim.world.servo import GripperServo, JointServo
 
@@ -146,7 +147,7 @@ class SlaveArm(_ServoedArm):
         before = self._joints.q
         self._joints.step(dt)
         self._gripper.step(dt)
-        if before is not self._joints.q and not (before == self._joints.q).all():  # a servo step makes a new q
+        if before is not self._joints.q and before.tolist() != self._joints.q.tolist():  # a servo step makes a new q
             self.version += 1
 
     @property
@@ -217,7 +218,7 @@ class MasterArm(_ServoedArm):
         """Where the operator's hand holds the master (applied at the next step); False in motion mode,
         where the arm moves the hand rather than the hand the arm."""
         q = np.asarray(q, dtype=float)
-        if q.shape != self._joints.q.shape or not np.isfinite(q).all():
+        if q.shape != self._joints.q.shape or not all_finite(q):
             raise ValueError(f"hand pose must be {self._joints.q.size} finite joint angles (rad), got {q!r}")
         if self._mode != "teach":
             return False

@@ -7,6 +7,7 @@ import math
 import numba
 import numpy as np
 
+from common.validation import all_finite
 from sim.world.config import GRIPPER_MAX_M, ServoConfig
 
 SETTLE_RAD = 1e-9
@@ -37,11 +38,11 @@ class JointServo:
 
     def set_target(self, q_target: np.ndarray) -> None:
         q_target = np.asarray(q_target, dtype=float)
-        if q_target.shape != self.q.shape or not np.isfinite(q_target).all():
+        if q_target.shape != self.q.shape or not all_finite(q_target):
             raise ValueError(f"joint target must be {self.q.size} finite angles (rad), got {q_target!r}")
         self.target = np.minimum(np.maximum(q_target, self.lower), self.upper)
         outside = self.target != q_target
-        self.clamped = tuple(int(j) for j in np.flatnonzero(outside)) if outside.any() else ()
+        self.clamped = tuple(int(j) for j in np.flatnonzero(outside)) if any(outside.tolist()) else ()
 
     def hold(self) -> None:
         """Make the current position the target (the servo then brakes to a stop there)."""
@@ -51,7 +52,7 @@ class JointServo:
     @property
     def at_rest(self) -> bool:
         """At the target with zero speed (exactly: see the snap in `_substep`)."""
-        return bool((self.q == self.target).all() and not self.dq.any())
+        return self.q.tolist() == self.target.tolist() and not any(self.dq.tolist())
 
     def step(self, dt: float) -> None:
         if self.at_rest:

@@ -224,6 +224,25 @@ def test_world_step_refuses_non_positive_dt(world_template):
         fresh_world(world_template).step(0.0)
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_joint_targets_and_hand_poses_are_refused_and_change_nothing(world_template, bad):
+    world = fresh_world(world_template)
+    slave, master = world.slaves["left"], world.masters["left"]
+    q = READY.copy()
+    q[3] = bad
+    before = slave.q.copy(), master.q.copy()
+    with pytest.raises(ValueError, match="6 finite angles"):
+        slave.command(q)
+    with pytest.raises(ValueError, match="6 finite joint angles"):
+        master.hand_input(q, 0.02)
+    with pytest.raises(ValueError, match="6 finite values"):
+        world.kinematics.fk(q)
+    world.step(0.01)
+    for kept, now in zip(before, (slave.q, master.q), strict=True):
+        np.testing.assert_array_equal(kept, now)
+    assert slave.version == 0  # the target stayed where the arm rests: the step moved nothing
+
+
 def test_world_config_refuses_an_unstable_servo_and_unknown_pairs():
     with pytest.raises(ValueError, match="gain_per_s × max_substep_s"):
         msgspec.convert({**msgspec.to_builtins(CONFIG.slave), "max_substep_s": 0.05}, ServoConfig)
