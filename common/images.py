@@ -5,10 +5,35 @@ Shared by every camera driver (RealSense, simulator) and every consumer (percept
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import cv2
 import numpy as np
 
 from common.messages import CameraIntrinsics, FaceFrame, RgbdFrame
+
+
+@contextmanager
+def opencv_single_thread() -> Iterator[None]:
+    """OpenCV runs in the calling thread only inside the block (and as before after it).
+
+    Its thread pool splits a warp or a blur of a small frame over the cores, and its workers spin
+    (sched_yield) for a while after every call: in the simulator that is ~10 % more CPU time than one
+    thread needs, on a second core. A benchmark that reports one core, or a pool of one process per core
+    (the study), wants none of it.
+    """
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
+
+
+def single_thread_worker() -> None:
+    """A process pool's initializer: the worker's OpenCV runs in its own thread only (`opencv_single_thread`)."""
+    cv2.setNumThreads(1)
 
 
 class ImageDecodeError(ValueError):

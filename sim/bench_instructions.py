@@ -116,8 +116,11 @@ def _tail(path: Path, n: int = 6) -> str:
 def _child(spec: dict, flag: Path) -> None:
     """Runs under valgrind: steps uncounted to from_s, says so, waits for counting to be on, steps the counted
     stretch and exits at once (os._exit: no teardown in the count)."""
+    from common.images import single_thread_worker
     from sim.bench_session import T0_NS, _run
     from sim.session import SessionPlan, SimSession
+
+    single_thread_worker()  # as `asa bench sim` runs it; and no pool thread's spinning in the count
 
     plan = SessionPlan(site="bench", frames="raw", **{"camera_hz": 15.0, "face_hz": 10.0, **spec["overrides"]})
     session, dt_ns = SimSession(plan, T0_NS), 10_000_000

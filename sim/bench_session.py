@@ -1,7 +1,7 @@
 """`asa bench sim`: simulated seconds per wall-clock second of one participant's whole session (tasks 1–3 ×
 3 trials, the rests between them) in batch, with every signal and both cameras (face 10 Hz, RGB-D 15 Hz), on
-one core. The slaves follow their masters directly (the arm controller's relay, without the bus), so the
-measure is the simulator's own cost.
+one core (OpenCV single-threaded). The slaves follow their masters directly (the arm controller's relay,
+without the bus), so the measure is the simulator's own cost.
 
 It also times the two cameras alone, mid-trial: one RGB-D frame (render and raw payload) and one face frame
 (render and JPEG) at the session's sizes. Their cost per simulated second at the benchmark's rates is a floor
@@ -16,9 +16,10 @@ from __future__ import annotations
 import dataclasses
 import time
 
+import cv2
 import numpy as np
 
-from common.images import encode_face_frame, encode_rgbd
+from common.images import encode_face_frame, encode_rgbd, opencv_single_thread
 from common.messages import JointCommand
 from common.runtime.health import peak_rss_bytes
 from sim.face_render import render_face
@@ -31,7 +32,13 @@ CAMERA_FRAMES = 60
 
 
 def run_benchmark(simulated_s: float | None = None, physics_hz: float = 100.0) -> dict:
-    """Runs the whole session (or only its first `simulated_s` seconds, a quicker sample) and times it."""
+    """Runs the whole session (or only its first `simulated_s` seconds, a quicker sample) and times it, on one
+    thread: OpenCV's pool would put part of the face camera's work, and its spinning, on a second core."""
+    with opencv_single_thread():
+        return _measure(simulated_s, physics_hz)
+
+
+def _measure(simulated_s: float | None, physics_hz: float) -> dict:
     plan = SessionPlan(site="bench", frames="raw", camera_hz=15.0, face_hz=10.0)
     session = SimSession(plan, T0_NS)
     dt_ns = round(1e9 / physics_hz)
@@ -64,6 +71,7 @@ def run_benchmark(simulated_s: float | None = None, physics_hz: float = 100.0) -
         "world_bound_realtime_factor": round(1e3 / world_ms, 1),
         "ms_per_simulated_s": round(wall * 1e3 / simulated, 2),
         "streams_ms_per_simulated_s": round(wall * 1e3 / simulated - world_ms, 2),
+        "opencv_threads": cv2.getNumThreads(),
         "peak_rss_bytes": peak_rss_bytes(),
     }
 

@@ -26,6 +26,7 @@ import numpy as np
 from common import keys
 from common.argtypes import non_negative_seconds, positive_int, task_list
 from common.bus import Bus, InProcNetwork, Mode
+from common.images import single_thread_worker
 from common.labels import GROUPS
 from common.messages import (
     AffectEstimate,
@@ -512,7 +513,8 @@ def run(args: argparse.Namespace) -> int:
     done, failed = 0, []
     if jobs:
         ctx = multiprocessing.get_context("spawn")  # never fork a process that may hold sessions and threads
-        with ctx.Pool(min(args.jobs, len(jobs))) as pool:
+        # a process per core: OpenCV's own pool in each would only compete with the other workers
+        with ctx.Pool(min(args.jobs, len(jobs)), initializer=single_thread_worker) as pool:
             for part in pool.imap_unordered(_run_job, jobs):
                 done += 1
                 if isinstance(part, BatchRunError):

@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import resource
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 
-import cv2
 import numpy as np
 
+from common.images import opencv_single_thread
 from services.perception.detectors import ColorDetector
 from services.perception.geometry import Intrinsics, deproject_pixels, depth_at
 from services.perception.synthetic import render_scene, task_scene
@@ -37,16 +35,6 @@ def peak_rss_bytes() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
-@contextmanager
-def _single_thread() -> Iterator[None]:
-    before = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        yield
-    finally:
-        cv2.setNumThreads(before)
-
-
 def _frames(detector: ColorDetector) -> list[tuple[np.ndarray, np.ndarray]]:
     rng = np.random.default_rng(0)
     scene = task_scene(detector.table, BENCH_INTRINSICS)
@@ -59,7 +47,7 @@ def run_benchmark(seconds: float = 3.0) -> dict:
     frames = _frames(detector)
     stage = {"detect": 0.0, "depth": 0.0, "deproject": 0.0}
     n_frames = n_objects = n_localized = 0
-    with _single_thread():
+    with opencv_single_thread():
         start = time.perf_counter()
         while time.perf_counter() - start < seconds or n_frames == 0:
             rgb, depth = frames[n_frames % len(frames)]

@@ -1,7 +1,18 @@
+import multiprocessing
+
+import cv2
 import numpy as np
 import pytest
 
-from common.images import ImageDecodeError, decode_face_frame, decode_rgbd, encode_face_frame, encode_rgbd
+from common.images import (
+    ImageDecodeError,
+    decode_face_frame,
+    decode_rgbd,
+    encode_face_frame,
+    encode_rgbd,
+    opencv_single_thread,
+    single_thread_worker,
+)
 from common.messages import CameraIntrinsics
 
 INTR = CameraIntrinsics(width=64, height=48, fx=60.0, fy=60.0, ppx=32.0, ppy=24.0)
@@ -85,3 +96,16 @@ def test_a_grey_face_frame_is_a_one_channel_jpeg_that_decodes_as_the_colour_one_
         np.testing.assert_array_equal(decode_face_frame(as_grey), decode_face_frame(as_rgb))
     with pytest.raises(ValueError, match=r"RGB \(H, W, 3\) or grey \(H, W\)"):
         encode_face_frame(5, "face", np.zeros((240, 320, 4), np.uint8))
+
+
+def test_opencv_runs_on_one_thread_inside_the_block_and_as_before_after_it_even_on_an_error():
+    before = cv2.getNumThreads()
+    with pytest.raises(RuntimeError, match="inside"), opencv_single_thread():
+        assert cv2.getNumThreads() == 1
+        raise RuntimeError("inside")
+    assert cv2.getNumThreads() == before
+
+
+def test_a_pool_worker_set_up_with_single_thread_worker_runs_opencv_on_one_thread():
+    with multiprocessing.get_context("spawn").Pool(1, initializer=single_thread_worker) as pool:
+        assert pool.apply(cv2.getNumThreads) == 1

@@ -1,10 +1,15 @@
 """`asa bench sim` reports its figures and what it simulated (no timing is asserted)."""
 
+import cv2
+
 from sim.bench_session import run_benchmark
 
 
 def test_sample_of_the_session_reports_every_stream_and_the_rate():
+    before = cv2.getNumThreads()
     figures = run_benchmark(simulated_s=2.0)
+    # on one core: OpenCV single-threaded while it runs, and the caller's setting back after it
+    assert figures["opencv_threads"] == 1 and cv2.getNumThreads() == before
     assert figures["simulated_s"] == 2.0
     assert figures["completed"] is False  # a 2 s sample ends before the session does
     msgs = figures["messages"]

@@ -12,6 +12,7 @@ import time
 import cv2
 import numpy as np
 
+from common.images import opencv_single_thread
 from models.face.paths import FER_ONNX
 from services.estimator.face.encoder import FaceEncoder
 from services.estimator.face.tracking import crop_face
@@ -46,8 +47,13 @@ def _mean_ms(fn, items: list, seconds: float) -> tuple[float, int]:
 
 
 def run_benchmark(seconds: float = 3.0) -> dict:
-    """Measure the face pipeline for about `seconds` (split over its stages); returns the numbers."""
-    cv2.setNumThreads(1)
+    """Measure the face pipeline for about `seconds` (split over its stages), OpenCV on one thread; returns the
+    numbers."""
+    with opencv_single_thread():
+        return _measure(seconds)
+
+
+def _measure(seconds: float) -> dict:
     encoder = FaceEncoder.default(FER_ONNX)
     params = _scenario(N_FRAMES)
     rng = np.random.default_rng(0)
