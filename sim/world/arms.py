@@ -34,20 +34,6 @@ class ArmReading:
     enabled: bool
     errors: tuple[str, ...] = field(default=())
 
-    def as_arm_state(self, t_ns: int, pair: Pair, role: Literal["master", "slave"]) -> ArmState:
-        """The ArmState message a driver publishes for this reading."""
-        return ArmState(
-            t_ns=t_ns,
-            pair=pair,
-            role=role,
-            q=list(self.q),
-            dq=list(self.dq),
-            gripper_m=self.gripper_m,
-            mode=self.mode,
-            enabled=self.enabled,
-            errors=list(self.errors),
-        )
-
 
 def _servo_errors(servo: JointServo, bound: float) -> list[str]:
     errors = []
@@ -88,7 +74,7 @@ class _ServoedArm:
         raise NotImplementedError
 
     def arm_state(self, t_ns: int, pair: Pair, role: Literal["master", "slave"]) -> ArmState:
-        """`reading().as_arm_state(...)` without the reading in between (each arm, every step of a session)."""
+        """The ArmState message a driver publishes for the arm's reading now (each arm, every step of a session)."""
         joints = self._joints
         return ArmState(
             t_ns=t_ns, pair=pair, role=role, q=joints.q.tolist(), dq=joints.dq.tolist(), gripper_m=self.gripper_m,

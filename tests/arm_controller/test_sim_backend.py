@@ -207,7 +207,7 @@ def test_the_driver_drives_the_simulators_slave_arm():
 
     def publish(now_ns: int) -> None:
         slave.step(0.005)
-        sim.publish(keys.sim_arm_joints(SITE, "left", "slave"), slave.reading().as_arm_state(now_ns, "left", "slave"))
+        sim.publish(keys.sim_arm_joints(SITE, "left", "slave"), slave.arm_state(now_ns, "left", "slave"))
 
     sim.subscribe(keys.sim_arm_target(SITE, "left", "slave"), JointCommand, on_target)
     sim.every(0.005, publish)

@@ -180,12 +180,12 @@ def test_master_is_driven_only_in_motion_output_mode_after_the_switch(world_temp
 
 def test_reading_becomes_an_arm_state_message(world_template):
     arm = fresh_world(world_template).slaves["left"]
-    msg = arm.reading().as_arm_state(123, "left", "slave")
+    msg = arm.arm_state(123, "left", "slave")
     assert msg.t_ns == 123 and msg.pair == "left" and msg.role == "slave"
     assert msg.q == list(CONFIG.home_q) and msg.mode == "position" and msg.enabled
 
 
-def test_an_arm_state_built_directly_is_the_readings_message(world_template):
+def test_an_arm_state_is_the_arms_reading(world_template):
     world = fresh_world(world_template)
     slave, master = world.slaves["left"], world.masters["right"]
     slave.command(np.full(6, 9.0), 0.03)  # outside the limits: clamped, and far from the target (tracking error)
@@ -195,7 +195,10 @@ def test_an_arm_state_built_directly_is_the_readings_message(world_template):
     master.command(READY)
     world.step(0.01)
     for arm, pair, role in ((slave, "left", "slave"), (master, "right", "master")):
-        assert arm.arm_state(7, pair, role) == arm.reading().as_arm_state(7, pair, role)
+        r, msg = arm.reading(), arm.arm_state(7, pair, role)
+        assert (msg.t_ns, msg.pair, msg.role) == (7, pair, role)
+        assert (msg.q, msg.dq, msg.gripper_m) == (list(r.q), list(r.dq), r.gripper_m)
+        assert (msg.mode, msg.enabled, msg.errors) == (r.mode, r.enabled, list(r.errors))
     assert slave.arm_state(7, "left", "slave").errors  # the case with errors was covered
 
 
