@@ -71,6 +71,7 @@ class Bus(ABC):
         mode: Mode = Mode.LATEST,
         capacity: int = 16,
         on_ready: Callable[[], None] | None = None,
+        max_rate_hz: float | None = None,
     ) -> Subscription:
         """Subscribes to `key_expr`.
 
@@ -78,7 +79,8 @@ class Bus(ABC):
         Without, the returned Subscription is a bounded channel (`recv`, `try_recv`, `drain`).
         `on_ready` is called after each buffered arrival (the service runtime wakes its loop with it).
         `schema=None` delivers RawMessage without decoding. A payload that fails to decode is counted in
-        `stats` and logged with key and reason; the subscription keeps running.
+        `stats` and logged with key and reason; the subscription keeps running. `max_rate_hz` takes at most
+        that many samples per second per key, by arrival time, skipping the rest on arrival (see Subscription).
         """
 
     @abstractmethod

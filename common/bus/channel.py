@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -50,7 +51,11 @@ decode_log = RateLimitedLog(log)
 
 
 class Subscription:
-    """One subscription: either calls a handler per message or buffers up to `capacity` samples."""
+    """One subscription: either calls a handler per message or buffers up to `capacity` samples.
+
+    With `max_rate_hz`, each key is sampled at most that often by arrival time: a sample arriving sooner than
+    1/max_rate_hz after the last one taken on its key is skipped before it is decoded, buffered or handed on
+    (counted as `thinned`), for a consumer that needs a stream only at a fraction of its rate."""
 
     def __init__(
         self,
@@ -62,9 +67,12 @@ class Subscription:
         stats: BusStats,
         on_ready: Callable[[], None] | None = None,
         validator: Validator | None = None,
+        max_rate_hz: float | None = None,
     ):
         if capacity < 1:
             raise ValueError(f"subscription capacity must be >= 1, got {capacity}")
+        if max_rate_hz is not None and not (math.isfinite(max_rate_hz) and max_rate_hz > 0.0):
+            raise ValueError(f"subscription max_rate_hz must be finite and > 0 (or None), got {max_rate_hz!r}")
         self.key_expr = key_expr
         self.schema = schema
         self.handler = handler
@@ -79,15 +87,26 @@ class Subscription:
         self._cond = threading.Condition()
         self._closed = False
         self._undeclare: Callable[[], None] | None = None
+        # max_rate_hz: per key, a sample is taken once this long after the last one taken (the rest are thinned)
+        self._min_gap_ns = 0 if max_rate_hz is None else round(1e9 / max_rate_hz)
+        self._taken_ns: dict[str, int] = {}
 
     def bind(self, undeclare: Callable[[], None]) -> None:
         self._undeclare = undeclare
 
     def deliver(self, key: str, encoding: str, payload: bytes, t_recv_ns: int) -> None:
         """Called by the bus for each arriving sample (the hot path: one writer, no lock in handler mode)."""
+        if self._closed:  # in flight when the subscription closed
+            return
         counts = self._counts
         counts.rx[key] = counts.rx.get(key, 0) + 1
         counts.rx_bytes[key] = counts.rx_bytes.get(key, 0) + len(payload)
+        if self._min_gap_ns:
+            last = self._taken_ns.get(key)
+            if last is not None and t_recv_ns - last < self._min_gap_ns:
+                counts.thinned[key] = counts.thinned.get(key, 0) + 1
+                return
+            self._taken_ns[key] = t_recv_ns
         if self.handler is None:
             self._buffer(RawMessage(key, encoding, payload, t_recv_ns))
             return
@@ -206,6 +225,10 @@ class Subscription:
 
     def __len__(self) -> int:
         return len(self._buf)
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
 
     def close(self) -> None:
         with self._cond:

@@ -157,11 +157,13 @@ class InProcBus(Bus):
         self.network.deliver(key, encoding, bytes(payload))
         self.stats.count_tx(key)
 
-    def subscribe(self, key_expr, schema, handler=None, *, mode=Mode.LATEST, capacity=16, on_ready=None):
+    def subscribe(
+        self, key_expr, schema, handler=None, *, mode=Mode.LATEST, capacity=16, on_ready=None, max_rate_hz=None
+    ):
         intersects(key_expr, key_expr)
-        sub = Subscription(key_expr, schema, handler, mode, capacity, self.stats, on_ready)
+        sub = Subscription(key_expr, schema, handler, mode, capacity, self.stats, on_ready, max_rate_hz=max_rate_hz)
         self.network.add_subscription(sub)
-        sub.bind(lambda: self.network.remove_subscription(sub))
+        sub.bind(lambda: (self.network.remove_subscription(sub), self._forget(sub)))
         self._closers.append(sub)
         return sub
 
@@ -222,6 +224,10 @@ class InProcBus(Bus):
 
     def alive(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
         return sorted(k for k, _ in self.network.tokens.values() if intersects(key_expr, k))
+
+    def _forget(self, closeable: Closeable) -> None:
+        if closeable in self._closers:
+            self._closers.remove(closeable)
 
     def close(self) -> None:
         closers, self._closers = self._closers, []

@@ -1,4 +1,5 @@
-"""Per-key counters of a bus session: messages in/out, bytes, drops, decode errors and invalid messages.
+"""Per-key counters of a bus session: messages in/out, bytes, drops, decode errors, invalid messages
+and the samples a rate-limited subscription skipped.
 
 Each subscription and publisher counts into its own dicts (one writer each, so no lock on the hot path);
 `snapshot()` sums them for the health message.
@@ -13,7 +14,7 @@ from collections import Counter
 class KeyCounters:
     """Counters written by one delivery thread."""
 
-    __slots__ = ("decode_errors", "drops", "invalid", "rx", "rx_bytes", "tx")
+    __slots__ = ("decode_errors", "drops", "invalid", "rx", "rx_bytes", "thinned", "tx")
 
     def __init__(self) -> None:
         self.rx: dict[str, int] = {}
@@ -22,9 +23,10 @@ class KeyCounters:
         self.drops: dict[str, int] = {}
         self.decode_errors: dict[str, int] = {}
         self.invalid: dict[str, int] = {}  # decoded but refused by common.validation (BusConfig.validate)
+        self.thinned: dict[str, int] = {}  # skipped by a subscription's max_rate_hz, by design (not a loss)
 
 
-_KINDS = ("rx", "tx", "rx_bytes", "drops", "decode_errors", "invalid")
+_KINDS = ("rx", "tx", "rx_bytes", "drops", "decode_errors", "invalid", "thinned")
 
 
 class BusStats:

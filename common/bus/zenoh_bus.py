@@ -118,6 +118,12 @@ class ZenohBus(Bus):
             self._closers.append(closeable)
         return closeable
 
+    def _forget(self, closeable: Closeable) -> None:
+        """Drops a closed subscription from what close() closes (one opened and closed per trial: no growth)."""
+        with self._lock:
+            if closeable in self._closers:
+                self._closers.remove(closeable)
+
     def _validator(self) -> Callable[[Message], str | None] | None:
         """Input hardening for messages from other hosts (BusConfig.validate); None = off."""
         if not self.config.validate:
@@ -139,15 +145,19 @@ class ZenohBus(Bus):
         )
         self.stats.count_tx(key)
 
-    def subscribe(self, key_expr, schema, handler=None, *, mode=Mode.LATEST, capacity=16, on_ready=None):
-        sub = Subscription(key_expr, schema, handler, mode, capacity, self.stats, on_ready, self._validator())
+    def subscribe(
+        self, key_expr, schema, handler=None, *, mode=Mode.LATEST, capacity=16, on_ready=None, max_rate_hz=None
+    ):
+        sub = Subscription(
+            key_expr, schema, handler, mode, capacity, self.stats, on_ready, self._validator(), max_rate_hz
+        )
         now_ns, deliver = self.clock.now_ns, sub.deliver
 
         def on_sample(sample: zenoh.Sample) -> None:  # the hot path: straight to the subscription
             deliver(str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes(), now_ns())
 
         zsub = self.session.declare_subscriber(key_expr, on_sample)
-        sub.bind(zsub.undeclare)
+        sub.bind(lambda: (zsub.undeclare(), self._forget(sub)))
         self._keep(sub)
         return sub
 

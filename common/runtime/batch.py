@@ -24,11 +24,11 @@ class BatchContext(ServiceContext):
         super().__init__(bus, name)
         self._bus = bus
 
-    def subscribe(self, key_expr, schema, handler, *, mode=Mode.LATEST, capacity=16) -> Subscription:
+    def subscribe(self, key_expr, schema, handler, *, mode=Mode.LATEST, capacity=16, max_rate_hz=None) -> Subscription:
         def deliver(*args: object) -> None:
             self.run_handler(handler, *args)
 
-        return self._bus.subscribe(key_expr, schema, deliver, mode=mode, capacity=capacity)
+        return self._bus.subscribe(key_expr, schema, deliver, mode=mode, capacity=capacity, max_rate_hz=max_rate_hz)
 
     def every(self, period_s: float, fn: TimerFn) -> Closeable:
         if period_s <= 0:

@@ -84,6 +84,8 @@ class HealthReporter:
         extra["handler_errors"] = float(self._ctx.handler_errors)
         if stats["invalid"]:  # messages refused by input validation (BusConfig.validate), all keys together
             extra["invalid_messages"] = float(sum(stats["invalid"].values()))
+        if stats["thinned"]:  # samples skipped by rate-limited subscriptions (max_rate_hz), by design
+            extra["thinned_messages"] = float(sum(stats["thinned"].values()))
         msg = Health(
             t_ns=now_ns,
             service=self._ctx.name,

@@ -55,8 +55,10 @@ class LiveContext(ServiceContext):
     def stopping(self) -> bool:
         return self._stopping
 
-    def subscribe(self, key_expr, schema, handler, *, mode=Mode.LATEST, capacity=16) -> Subscription:
-        sub = self.bus.subscribe(key_expr, schema, None, mode=mode, capacity=capacity, on_ready=self.wake)
+    def subscribe(self, key_expr, schema, handler, *, mode=Mode.LATEST, capacity=16, max_rate_hz=None) -> Subscription:
+        sub = self.bus.subscribe(
+            key_expr, schema, None, mode=mode, capacity=capacity, on_ready=self.wake, max_rate_hz=max_rate_hz
+        )
         self._subs.append((sub, handler))
         return sub
 
@@ -104,7 +106,11 @@ class LiveContext(ServiceContext):
     def _drain_inputs(self) -> None:
         while self._calls:
             self.run_handler(self._calls.popleft())
+        if any(sub.closed for sub, _ in self._subs):  # a service closed one: what it still held is not delivered
+            self._subs = [(sub, handler) for sub, handler in self._subs if not sub.closed]
         for sub, handler in self._subs:
+            if sub.closed:  # by a handler above
+                continue
             for item in sub.drain(limit=sub.capacity):
                 if isinstance(item, RawMessage):
                     self.run_handler(handler, item)

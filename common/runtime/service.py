@@ -42,8 +42,10 @@ class ServiceContext(ABC):
         *,
         mode: Mode = Mode.LATEST,
         capacity: int = 16,
+        max_rate_hz: float | None = None,
     ) -> Subscription:
-        """Calls handler(key, msg) on the service thread for each message on key_expr."""
+        """Calls handler(key, msg) on the service thread for each message on key_expr (with `max_rate_hz`, for at
+        most that many per second per key: the rest are skipped as they arrive, never waking the service)."""
 
     @abstractmethod
     def every(self, period_s: float, fn: TimerFn) -> Closeable:

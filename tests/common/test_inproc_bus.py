@@ -1,12 +1,18 @@
+import pytest
+
 from common import keys
 from common.bus import InProcNetwork, Mode
-from common.messages import OperatorStop, TargetQuery, TargetReply, TaskEvent
+from common.messages import ArmState, OperatorStop, TargetQuery, TargetReply, TaskEvent
 
 SITE = "sim"
 
 
 def _event(t: int, kind: str = "progress") -> TaskEvent:
     return TaskEvent(t_ns=t, participant="p", group="C", task=1, trial=1, kind=kind)
+
+
+def _arm_state(pair: str, t: int) -> ArmState:
+    return ArmState(t_ns=t, pair=pair, role="slave", q=[0.0] * 6, dq=[0.0] * 6, gripper_m=0.0, mode="", enabled=True)
 
 
 def test_messages_arrive_in_publish_order_when_time_advances():
@@ -144,3 +150,41 @@ def test_liveliness_history_reports_tokens_declared_before_the_watch():
     watcher.watch_liveliness(keys.liveliness(SITE, "*"), lambda k, alive: events.append((k, alive)))
     net.run_for(0.0)
     assert events == [(keys.liveliness(SITE, "router"), True)]
+
+
+def test_a_rate_limited_subscription_takes_each_key_at_most_at_its_rate_and_counts_the_rest_thinned():
+    net = InProcNetwork(SITE)
+    a, b = net.session(), net.session()
+    got = []
+    b.subscribe(keys.arm_state(SITE, "*", "slave"), ArmState, lambda k, m: got.append((m.pair, m.t_ns)), max_rate_hz=20)
+    t0 = net.clock.now_ns()
+    for i in range(30):  # 100 Hz on each of two keys for 0.3 s
+        for pair in ("left", "right"):
+            a.publish(keys.arm_state(SITE, pair, "slave"), _arm_state(pair, t0 + i * 10_000_000))
+        net.run_for(0.01)
+    for pair in ("left", "right"):  # one in five, per key: every 50 ms of arrival time
+        assert [t - t0 for p, t in got if p == pair] == [i * 50_000_000 for i in range(6)]
+    thinned = b.stats.snapshot()["thinned"]
+    assert thinned == {keys.arm_state(SITE, p, "slave"): 24 for p in ("left", "right")}
+    assert b.stats.snapshot()["drops"] == {}  # thinning is by design, not a loss
+
+
+def test_a_closed_subscription_gets_nothing_more_not_even_what_was_in_flight():
+    net = InProcNetwork(SITE)
+    a, b = net.session(), net.session()
+    got = []
+    sub = b.subscribe(keys.task_events(SITE), TaskEvent, lambda k, m: got.append(m.t_ns))
+    a.publish(keys.task_events(SITE), _event(1))
+    net.run_for(0.0)
+    a.publish(keys.task_events(SITE), _event(2))  # scheduled for delivery, then the subscription closes
+    sub.close()
+    a.publish(keys.task_events(SITE), _event(3))
+    net.run_for(0.1)
+    assert got == [1]
+    assert sub.closed
+
+
+@pytest.mark.parametrize("rate", [0.0, -5.0, float("nan"), float("inf")])
+def test_a_rate_limit_that_is_not_a_positive_finite_rate_is_refused(rate):
+    with pytest.raises(ValueError, match="max_rate_hz"):
+        InProcNetwork(SITE).session().subscribe(keys.task_events(SITE), TaskEvent, max_rate_hz=rate)

@@ -11,6 +11,7 @@ import pytest
 import zenoh
 
 from common import keys
+from common.bus import Mode
 from common.messages import Health, TaskEvent
 from tests.integration.echo_service import ping_key, pong_key
 from tests.integration.harness import wait_until
@@ -104,3 +105,27 @@ def test_a_client_started_before_its_router_joins_once_the_router_is_up(site):
     with pytest.raises(zenoh.ZError, match="Unable to connect"):
         open_zenoh(late)
     assert time.monotonic() - t0 < 10.0  # it gives up after its own timeout
+
+
+def test_a_rate_limited_subscription_over_zenoh_takes_one_sample_of_a_burst_and_the_next_after_its_period(site):
+    site.start_router()
+    key = keys.task_events(site.name)
+    with site.bus() as pub_bus, site.bus() as sub_bus:
+        got: list[int] = []
+        sub_bus.subscribe(key, TaskEvent, lambda k, m: got.append(m.trial), mode=Mode.FIFO, max_rate_hz=1.0)
+        probe: list[int] = []
+        sub_bus.subscribe(key, TaskEvent, lambda k, m: probe.append(m.trial), mode=Mode.FIFO)  # the same, unthinned
+
+        def burst(first: int) -> None:
+            for trial in range(first, first + 50):
+                ev = TaskEvent(t_ns=1, participant="x", group="A", task=1, trial=trial, kind="progress")
+                pub_bus.publish(key, ev)
+
+        wait_until(lambda: (burst(0) or True) and probe, 10, "the subscriptions to reach the publisher")
+        time.sleep(1.1)  # the bursts sent until then have arrived, and the rate limit's period has passed
+        got.clear()
+        n = len(probe)
+        burst(1000)  # well under a second on loopback: one sample taken, 49 thinned
+        wait_until(lambda: len(probe) == n + 50, 5, "the second burst")
+        assert got == [1000]
+        assert sub_bus.stats.snapshot()["thinned"].get(key, 0) >= 49

@@ -1,0 +1,43 @@
+"""The live service loop (LiveContext) over the in-process bus: buffered input, handlers on the loop's thread."""
+
+import threading
+import time
+
+from common import keys
+from common.bus import InProcNetwork, Mode
+from common.messages import OperatorStop, TaskEvent
+from common.runtime import LiveContext
+
+SITE = "sim"
+
+
+def test_a_subscription_a_handler_closes_delivers_nothing_of_what_it_still_held():
+    net = InProcNetwork(SITE)
+    ctx = LiveContext(net.session(), "svc")
+    got: list[tuple[str, object]] = []
+    subs = {}
+
+    def on_stop(_key: str, msg: OperatorStop) -> None:
+        got.append(("stop", msg.reason))
+        subs["events"].close()
+
+    ctx.subscribe(keys.operator_stop(SITE), OperatorStop, on_stop, mode=Mode.FIFO)
+    subs["events"] = ctx.subscribe(
+        keys.task_events(SITE), TaskEvent, lambda _k, m: got.append(("event", m.trial)), mode=Mode.FIFO
+    )
+    peer = net.session()
+    peer.publish(keys.operator_stop(SITE), OperatorStop(t_ns=1, source="test", reason="pressed"))
+    for trial in range(3):
+        peer.publish(keys.task_events(SITE), TaskEvent(t_ns=2, participant="p", group="C", task=1, trial=trial,
+                                                       kind="progress"))  # fmt: skip
+    net.run_for(0.0)  # all four buffered in the loop's channels before it runs
+    thread = threading.Thread(target=ctx.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 5.0
+    while not got and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.2)  # more loop passes
+    ctx.stop()
+    thread.join(5.0)
+    assert got == [("stop", "pressed")]
+    assert subs["events"].closed
