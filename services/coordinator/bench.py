@@ -11,6 +11,12 @@ the coordinator's loop, the perception query round trip: an upper bound of estim
 `created_p99_ms` from the estimate's t_ns to the request's t_ns (stamped when the coordinator built it, same
 host clock); `handler_p99_us` the same path in process on the in-process bus; `peak_rss_bytes` of the
 coordinator process.
+
+CPU (DESIGN.md §7 budget: 5 % of a core): `cpu_percent_idle` of a coordinator in a trial with nothing arriving
+(the baseline), and `cpu_percent_arms_affect` / `cpu_percent_arms_geometry` with the four arms' ArmState
+streams arriving at the drivers' 100 Hz during a group C (affect) and a group B (geometry) trial. Only the
+geometry policy reads arm states: the coordinator subscribes to the slaves' while it runs, thinned to
+`geometry.arm_rate_hz`.
 """
 
 from __future__ import annotations
@@ -30,9 +36,10 @@ import numpy as np
 from common import keys
 from common.bus import InProcNetwork, open_zenoh
 from common.config import BusConfig, load_config
-from common.labels import AFFECT_STATES
+from common.labels import AFFECT_STATES, PAIRS
 from common.messages import (
     AffectEstimate,
+    ArmState,
     AssistEvent,
     AssistRequest,
     ModalityAvailability,
@@ -50,7 +57,13 @@ REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / "deploy" / "config" / "coordinator.toml"
 SITE = "bench"
 OBJECT, PAIR = "red_block", "left"
-TARGETS = {"latency_p99_ms": ("<=", 5.0), "peak_rss_bytes": ("<=", 150e6)}
+TARGETS = {
+    "latency_p99_ms": ("<=", 5.0),
+    "peak_rss_bytes": ("<=", 150e6),
+    "cpu_percent_arms_affect": ("<=", 5.0),
+    "cpu_percent_arms_geometry": ("<=", 5.0),
+}
+ARM_HZ = 100.0  # the PiPER drivers' state rate
 BENCH_OVERRIDES = ["affect.hold_s=0.0", "affect.cooldown_s=0.0"]  # every adverse estimate fires
 
 
@@ -72,8 +85,8 @@ def _estimate(t_ns: int) -> AffectEstimate:
     )
 
 
-def _trial_events(t_ns: int) -> list[TaskEvent]:
-    trial = {"participant": "bench", "group": "C", "task": 1, "trial": 1}
+def _trial_events(t_ns: int, group: str = "C") -> list[TaskEvent]:
+    trial = {"participant": "bench", "group": group, "task": 1, "trial": 1}
     return [
         TaskEvent(t_ns=t_ns, kind="start", **trial),
         TaskEvent(t_ns=t_ns, kind="subgoal", subgoal="pick", object_name=OBJECT, pair=PAIR, **trial),
@@ -208,6 +221,62 @@ def over_zenoh(n: int = 400, warmup: int = 30) -> dict:
     }
 
 
+def _arm_state(pair: str, role: str) -> ArmState:
+    q = [0.0, 1.72, -1.04, 0.0, 0.98, 0.0]
+    return ArmState(t_ns=wall_ns(), pair=pair, role=role, q=q, dq=[0.0] * 6, gripper_m=0.04, mode="", enabled=True)
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process `pid` so far (/proc/PID/stat, fields 14 and 15)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_percent(group: str, arms: bool, seconds: float) -> float:
+    """The live coordinator's CPU in a trial of `group`, over `seconds`, with the arms' states arriving or not."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    bus = open_zenoh(BusConfig(site=SITE, connect=[], listen=[endpoint]))
+    _ScriptedPeers(bus)
+    publishers = [
+        (bus.publisher(keys.arm_state(SITE, pair, role), ArmState), pair, role)
+        for pair in PAIRS
+        for role in ("master", "slave")
+    ]
+    with tempfile.TemporaryFile() as log:
+        proc = _spawn_coordinator(endpoint, log)
+        try:
+            if not _wait_alive(bus, keys.liveliness(SITE, "coordinator"), 30.0):
+                raise RuntimeError("the coordinator's liveliness token did not appear within 30 s")
+            time.sleep(0.5)
+            for ev in _trial_events(wall_ns(), group):
+                bus.publish(keys.task_events(SITE), ev)
+            period, start, cpu0, k = 1.0 / ARM_HZ, time.monotonic(), None, 0
+            settle = 1.0  # the policy's subscriptions reach this session; then the measured stretch
+            while (elapsed := time.monotonic() - start) < settle + seconds:
+                if cpu0 is None and elapsed >= settle:
+                    cpu0, t0 = _cpu_s(proc.pid), time.monotonic()
+                if arms:
+                    for pub, pair, role in publishers:
+                        pub.put(_arm_state(pair, role))
+                k += 1
+                time.sleep(max(0.0, start + k * period - time.monotonic()))
+            used, wall = _cpu_s(proc.pid) - cpu0, time.monotonic() - t0
+        finally:
+            _stop(proc)
+            bus.close()
+    return round(100.0 * used / wall, 2)
+
+
+def cpu_load(seconds: float = 10.0) -> dict:
+    """The coordinator's CPU with nothing arriving, and under the arms' streams in an affect and a geometry trial."""
+    return {
+        "cpu_percent_idle": _cpu_percent("C", False, seconds),
+        "cpu_percent_arms_affect": _cpu_percent("C", True, seconds),
+        "cpu_percent_arms_geometry": _cpu_percent("B", True, seconds),
+    }
+
+
 def in_process(n: int = 2000) -> dict:
     """The same path with the in-process bus: dispatch, trigger, query, request and events, no network."""
     cfg = load_config(CONFIG, CoordinatorConfig, BENCH_OVERRIDES)
@@ -241,9 +310,9 @@ def in_process(n: int = 2000) -> dict:
     return {"handler_p99_us": round(_percentiles(times, 1e3)[1], 1)}
 
 
-def run_benchmark(n: int = 400) -> dict:
-    """Every figure, with `n` timed episodes over Zenoh and 5·n in process."""
-    return {**over_zenoh(n), **in_process(5 * n)}
+def run_benchmark(n: int = 400, cpu_s: float = 10.0) -> dict:
+    """Every figure, with `n` timed episodes over Zenoh and 5·n in process, and `cpu_s` per CPU measurement."""
+    return {**over_zenoh(n), **in_process(5 * n), **cpu_load(cpu_s)}
 
 
 if __name__ == "__main__":

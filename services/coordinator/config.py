@@ -46,6 +46,8 @@ class GeometryPolicyConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unk
     max_failed_grasps: Annotated[int, msgspec.Meta(ge=1, le=100)] = 2  # or this many failed grasps on it
     failure_details: list[str] = msgspec.field(default_factory=lambda: ["drop", "misgrasp"])
     cooldown_s: Seconds = 10.0
+    # the slave states it reads, per arm and second: the drivers publish 100 Hz, a dwell lasts seconds
+    arm_rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 20.0
 
     def __post_init__(self) -> None:
         if not self.failure_details or any(not d.strip() for d in self.failure_details):

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 from common import keys
-from common.bus import Mode
+from common.bus import Closeable, Mode
 from common.labels import PAIRS
 from common.messages import (
     AffectEstimate,
@@ -61,12 +61,13 @@ class Coordinator(Service):
             ctx.subscribe(key, schema, bind(handler), mode=Mode.FIFO, capacity=64)
 
         events(keys.affect(site, self.config.operator), AffectEstimate, core.on_affect)
-        events(keys.task_events(site), TaskEvent, core.on_task)
+        events(keys.task_events(site), TaskEvent, self._on_task)
         events(keys.operator_stop(site), OperatorStop, core.on_stop)
         events(keys.assist_episode(site, WILD), AssistEvent, core.on_assist_event)
-        # streams: only the newest samples matter
-        ctx.subscribe(keys.arm_state(site, WILD, WILD), ArmState, bind(core.on_arm_state), capacity=16)
-        ctx.subscribe(keys.object_target(site, WILD, WILD), ObjectTarget, bind(core.on_target), capacity=32)
+        # streams (only the newest samples matter), subscribed while the trial's policy reads them
+        # (`_follow_policy`): receiving the arms' 4 × 100 Hz would cost the process more than all else it does
+        self._open_streams: dict[str, Closeable] = {}
+        self._on_arm, self._on_target = bind(core.on_arm_state), bind(core.on_target)
         for service in core.lifecycle.needed:
             ctx.watch_liveliness(
                 keys.liveliness(site, service),
@@ -78,6 +79,42 @@ class Coordinator(Service):
             keys.liveliness(site, "estimator"), lambda _k, alive: setattr(self, "estimator_alive", alive)
         )
         ctx.every(self.config.episode.tick_s, lambda now_ns: self._apply(core.on_tick(now_ns)))
+
+    def _on_task(self, ev: TaskEvent, now_ns: int) -> list[Effect]:
+        effects = self.core.on_task(ev, now_ns)
+        self._follow_policy()
+        return effects
+
+    def _follow_policy(self) -> None:
+        """Subscribes to the streams the running trial's policy reads, and closes those it no longer does."""
+        wanted = self._wanted_streams()
+        for key in [k for k in self._open_streams if k not in wanted]:
+            self._open_streams.pop(key).close()
+        for key, subscribe in wanted.items():
+            if key not in self._open_streams:
+                self._open_streams[key] = subscribe()
+
+    def _wanted_streams(self) -> dict[str, Callable[[], Closeable]]:
+        """Key expression → how to subscribe to it. "arms": the slave of the pending sub-goal's pair (a policy
+        assists that pair only), thinned to a few states a second (its TCP over a dwell of seconds)."""
+        policy, ctx, site = self.core.policy, self.ctx, self.ctx.site
+        wanted: dict[str, Callable[[], Closeable]] = {}
+        if policy is None:
+            return wanted
+        pending = self.core.progress.pending
+        if "arms" in policy.streams and pending is not None and pending.pair in PAIRS:
+            arms = keys.arm_state(site, pending.pair, "slave")
+            rate = self.config.geometry.arm_rate_hz
+            wanted[arms] = lambda: ctx.subscribe(arms, ArmState, self._on_arm, max_rate_hz=rate)
+        if "targets" in policy.streams:
+            targets = keys.object_target(site, WILD, WILD)
+            wanted[targets] = lambda: ctx.subscribe(targets, ObjectTarget, self._on_target, capacity=32)
+        return wanted
+
+    @property
+    def streams(self) -> frozenset[str]:
+        """The key expressions of the policy streams subscribed now."""
+        return frozenset(self._open_streams)
 
     def _apply(self, effects: list[Effect]) -> None:
         for effect in effects:

@@ -5,10 +5,11 @@ import random
 import numpy as np
 import pytest
 
+from common import keys
 from common.config import load_config
 from services.coordinator.config import CoordinatorConfig
 from services.coordinator.trigger import AdverseTrigger
-from tests.coordinator.peers import OBJECT_XYZ, CoordinatorRig
+from tests.coordinator.peers import OBJECT_XYZ, SITE, CoordinatorRig
 
 NEAR = [OBJECT_XYZ[0], OBJECT_XYZ[1], OBJECT_XYZ[2] + 0.04]  # 4 cm above the object: inside the 6 cm radius
 FAR = [OBJECT_XYZ[0] + 0.2, OBJECT_XYZ[1], OBJECT_XYZ[2] + 0.1]
@@ -266,3 +267,40 @@ def test_lingering_while_the_pair_is_assisted_is_not_evidence():
     assert rig.episode_ids() == [first]
     linger(rig, 0.4)
     assert len(rig.episode_ids()) == 2
+
+
+def _subscribed(rig: CoordinatorRig, key: str) -> bool:
+    """Whether anyone subscribes to `key`: of the rig's sessions only the coordinator reads arms and targets."""
+    return any(s.key_expr == key for s in rig.net.subscriptions)
+
+
+def test_arm_states_and_targets_are_subscribed_only_while_a_policy_that_reads_them_runs():
+    left, right = keys.arm_state(SITE, "left", "slave"), keys.arm_state(SITE, "right", "slave")
+    targets = keys.object_target(SITE, "*", "*")
+    rig = CoordinatorRig(group="C")
+    rig.start_trial("red_block", "left")
+    coordinator = rig.service.service
+    assert coordinator.streams == frozenset()
+    assert not any(_subscribed(rig, k) for k in (left, right, targets))
+    rig.task("end")
+    rig.group, rig.trial = "B", 2
+    rig.start_trial("red_block", "left")
+    assert coordinator.streams == {left, targets}  # the slave of the pending sub-goal's pair only
+    assert _subscribed(rig, left) and _subscribed(rig, targets) and not _subscribed(rig, right)
+    rig.subgoal("blue_block", "right")
+    assert coordinator.streams == {right, targets}
+    assert _subscribed(rig, right) and not _subscribed(rig, left)
+    rig.task("end")
+    assert coordinator.streams == frozenset()
+    assert not any(_subscribed(rig, k) for k in (left, right, targets))
+
+
+def test_the_geometry_policy_reads_each_slave_at_its_configured_rate_and_still_fires():
+    rig = CoordinatorRig(config("geometry.arm_rate_hz=10.0"), group="B", tcp=tcp_is_q)
+    rig.start_trial("red_block", "left")
+    linger(rig, 1.0, period_s=0.01)  # 100 Hz states of the left slave
+    key = keys.arm_state(SITE, "left", "slave")
+    stats = rig.service.ctx.bus.stats.snapshot()
+    assert (stats["rx"][key], stats["thinned"][key]) == (100, 90)
+    linger(rig, 2.1, period_s=0.01)
+    assert rig.states() == ["triggered", "requested", "accepted", "running"]

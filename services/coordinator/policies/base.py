@@ -27,6 +27,9 @@ class AssistPolicy(ABC):
     """
 
     name: ClassVar[str]
+    # the streams it reads beyond estimates and task events: "arms" (on_arm: the slave of the pending sub-goal's
+    # pair), "targets" (on_target); the coordinator subscribes to them only while such a policy runs
+    streams: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, progress: TaskProgress):
         self.progress = progress

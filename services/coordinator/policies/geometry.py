@@ -35,6 +35,7 @@ def kinematic_tcp() -> TcpSource:
 
 class GeometryPolicy(AssistPolicy):
     name = "geometry"
+    streams = frozenset({"arms", "targets"})
 
     def __init__(self, progress: TaskProgress, config: GeometryPolicyConfig, tcp: TcpSource | None = None):
         super().__init__(progress)
