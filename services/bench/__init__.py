@@ -44,8 +44,14 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark(
         "coordinator",
         "services.coordinator.bench:run_benchmark",
-        {"latency_p99_ms": ("<=", 5.0), "peak_rss_bytes": ("<=", 150e6)},
-        baseline="estimate published → AssistRequest received over Zenoh, coordinator live in a subprocess",
+        {
+            "latency_p99_ms": ("<=", 5.0),
+            "peak_rss_bytes": ("<=", 150e6),
+            "cpu_percent_arms_affect": ("<=", 5.0),
+            "cpu_percent_arms_geometry": ("<=", 5.0),
+        },
+        baseline="estimate published → AssistRequest received over Zenoh, coordinator live in a subprocess; "
+        "CPU against the same coordinator with nothing arriving (cpu_percent_idle)",
     ),
     Benchmark(
         "estimator",
