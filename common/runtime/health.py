@@ -27,7 +27,20 @@ def rss_bytes() -> int:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
-def peak_rss_bytes() -> int:
+def peak_rss_bytes(pid: int | None = None) -> int:
+    """Peak resident set size (VmHWM) of this process, or of process `pid`, since its program started.
+
+    getrusage's ru_maxrss is not that for a process started by another: it keeps the high-water mark across
+    exec, so a child forked from a 300 MB parent reports 300 MB whatever it uses itself."""
+    try:
+        with open(f"/proc/{'self' if pid is None else pid}/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    if pid is not None:
+        raise ProcessLookupError(f"no peak RSS for process {pid}: it has exited or /proc is not there")
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 

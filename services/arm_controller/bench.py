@@ -4,13 +4,13 @@ Run with `python -m services.arm_controller.bench [n]`; prints the result as JSO
 """
 
 import json
-import resource
 import sys
 import time
 from collections import Counter
 
 import numpy as np
 
+from common.runtime.health import peak_rss_bytes
 from services.arm_controller.kinematics import ArmKinematics
 from services.arm_controller.limits import PlanningLimits
 from services.arm_controller.planning import ApproachPlanner, PlanRefusal
@@ -82,7 +82,7 @@ def run_planning_benchmark(n: int = 500, seed: int = 0) -> dict:
         "ik_p50_ms": float(np.percentile(ik_ms, 50)),
         "ik_p99_ms": float(np.percentile(ik_ms, 99)),
         "outcomes": dict(outcomes),
-        "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+        "peak_rss_bytes": peak_rss_bytes(),
         "target_plan_p99_ms": PLAN_P99_TARGET_MS,
         "meets_target": plan_p99 <= PLAN_P99_TARGET_MS,
     }

@@ -29,6 +29,7 @@ from common.bus import open_zenoh
 from common.config import BusConfig
 from common.messages import AssistEvent, AssistRequest, ControlMode, Health, JointCommand
 from common.runtime import LiveContext
+from common.runtime.health import peak_rss_bytes
 from services.arm_controller.drivers.sim import ServoArm, SimArmPeer
 from services.bench.loopback import free_port, wait_for_port
 
@@ -51,13 +52,6 @@ def _wait(predicate, timeout_s: float, what: str):
             return value
         time.sleep(0.002)
     raise TimeoutError(f"timed out after {timeout_s} s waiting for {what}")
-
-
-def _peak_rss_bytes(pid: int) -> int:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) * 1024
-    return 0
 
 
 class _Watcher:
@@ -174,7 +168,7 @@ def run_benchmark(episodes: int = 20, relay_s: float = 3.0) -> dict:
                 if end[0] != "completed":
                     unfinished.append(f"{episode}: {end[0]}: {end[1]}")
             _wait(lambda: w.health is not None, 5.0, "a health report")
-            peak_rss = _peak_rss_bytes(ctl.pid)
+            peak_rss = peak_rss_bytes(ctl.pid)
             health = w.health
         except TimeoutError as exc:
             tail = (logs / "arm_controller.log").read_text(errors="replace")[-2000:]

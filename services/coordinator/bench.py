@@ -48,6 +48,7 @@ from common.messages import (
     TaskEvent,
 )
 from common.runtime import start_batch
+from common.runtime.health import peak_rss_bytes
 from common.time import wall_ns
 from services.bench.loopback import free_port
 from services.coordinator.config import CoordinatorConfig
@@ -152,19 +153,15 @@ def _spawn_coordinator(endpoint: str, log: IO[bytes]) -> subprocess.Popen:
 
 
 def _stop(proc: subprocess.Popen) -> int:
-    """SIGTERM, then the child's peak RSS from its resource usage (ru_maxrss is in KiB on Linux)."""
+    """The child's peak RSS (its VmHWM), then SIGTERM, waiting for it to exit (SIGKILL after 10 s)."""
+    peak = peak_rss_bytes(proc.pid)
     proc.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + 10.0
-    while time.monotonic() < deadline:
-        pid, _status, usage = os.wait4(proc.pid, os.WNOHANG)
-        if pid == proc.pid:
-            proc.returncode = 0
-            return usage.ru_maxrss * 1024
-        time.sleep(0.02)
-    proc.kill()
-    _pid, _status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = -9
-    return usage.ru_maxrss * 1024
+    try:
+        proc.wait(10.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    return peak
 
 
 def _measure(bus, peers: _ScriptedPeers, n: int, warmup: int) -> tuple[list[int], list[int], int]:

@@ -6,12 +6,12 @@ One perception frame = colour detection + depth at every detection + deprojectio
 
 from __future__ import annotations
 
-import resource
 import time
 
 import numpy as np
 
 from common.images import opencv_single_thread
+from common.runtime.health import peak_rss_bytes
 from services.perception.detectors import ColorDetector
 from services.perception.geometry import Intrinsics, deproject_pixels, depth_at
 from services.perception.synthetic import render_scene, task_scene
@@ -28,11 +28,6 @@ BENCH_INTRINSICS = Intrinsics(
 )
 DEPTH_SCALE = 0.001
 _N_FRAMES = 8
-
-
-def peak_rss_bytes() -> int:
-    """Peak resident memory of this process (Linux reports ru_maxrss in KiB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
 def _frames(detector: ColorDetector) -> list[tuple[np.ndarray, np.ndarray]]:

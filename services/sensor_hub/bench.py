@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import resource
 import struct
 import time
 from collections.abc import Callable
 
 import numpy as np
 
+from common.runtime.health import peak_rss_bytes
 from common.time import NS_PER_S, POLAR_EPOCH_OFFSET_NS, OffsetEstimator
 from services.sensor_hub.polar.encode import encode_delta_frame
 from services.sensor_hub.polar.frames import decode_data_frame
@@ -115,7 +115,7 @@ def run_benchmark(seconds: float = 2.0) -> dict:
         "ppg_stream_frames_per_s": bench_ppg_stream(seconds * 0.25),
         "radar_bytes_per_s": bench_radar(seconds * 0.25),
         "ppg_frame_bytes": ppg_frame_bytes,
-        "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+        "peak_rss_bytes": peak_rss_bytes(),
         "targets": dict(TARGETS),
     }
     result["meets_targets"] = (

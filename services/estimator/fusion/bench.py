@@ -10,7 +10,6 @@ is the session run alone. Target: fusion_p99_ms ≤ 1.
 from __future__ import annotations
 
 import json
-import resource
 import subprocess
 import sys
 import tempfile
@@ -19,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common.runtime.health import peak_rss_bytes
 from services.estimator.fusion.contract import OUTPUTS, input_widths
 from services.estimator.fusion.runtime import FusionModel
 
@@ -39,14 +39,6 @@ def _inputs(model: FusionModel, rng: np.random.Generator) -> list[tuple]:
         ]
         windows.append((face, *sides))
     return windows
-
-
-def _peak_rss_bytes() -> int:
-    """VmHWM of this process image (getrusage's ru_maxrss would carry the parent's peak across fork/exec)."""
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) * 1024
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
 def time_runtime(onnx_path: Path, n: int) -> dict:
@@ -76,7 +68,7 @@ def time_runtime(onnx_path: Path, n: int) -> dict:
         "session_p50_ms": float(np.percentile(sessions, 50) * 1e3),
         "session_p99_ms": float(np.percentile(sessions, 99) * 1e3),
         "calls": n,
-        "peak_rss_bytes": _peak_rss_bytes(),
+        "peak_rss_bytes": peak_rss_bytes(),
         "runtime_imports_torch": "torch" in sys.modules,
     }
 
@@ -109,7 +101,7 @@ def run_benchmark(n: int = 5000) -> dict:
         "train_window_epochs_per_s": len(dataset.of_participants(model.split["train"])) * config.epochs / train_s,
         "exporter": manifest["exporter"],
         "parity_max_abs": manifest["parity_max_abs"],
-        "trainer_peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+        "trainer_peak_rss_bytes": peak_rss_bytes(),
     }
 
 
