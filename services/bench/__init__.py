@@ -54,6 +54,12 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "CPU against the same coordinator with nothing arriving (cpu_percent_idle)",
     ),
     Benchmark(
+        "recorder",
+        "services.recorder.bench:run_benchmark",
+        {"cpu_percent": ("<=", 20.0), "peak_rss_bytes": ("<=", 250e6)},
+        baseline="a bare zenoh-python subscriber to everything receiving the same ~835 messages/s (ratio)",
+    ),
+    Benchmark(
         "estimator",
         "services.estimator.bench:run_benchmark",
         {"fusion_p99_ms": ("<=", 1.0), "face_fps": (">=", 30.0), "e2e_p99_ms": ("<=", 20.0)},
