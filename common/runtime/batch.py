@@ -24,7 +24,9 @@ class BatchContext(ServiceContext):
         super().__init__(bus, name)
         self._bus = bus
 
-    def subscribe(self, key_expr, schema, handler, *, mode=Mode.LATEST, capacity=16, max_rate_hz=None) -> Subscription:
+    def subscribe(
+        self, key_expr, schema, handler, *, mode=Mode.LATEST, capacity=16, max_rate_hz=None, max_delay_s=None
+    ) -> Subscription:  # max_delay_s: every delivery runs at once in batch
         def deliver(*args: object) -> None:
             self.run_handler(handler, *args)
 

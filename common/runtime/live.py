@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 import threading
 import time
 from collections import deque
@@ -25,6 +26,12 @@ class _Timer(Closeable):
 
     def close(self) -> None:
         self.cancelled = True
+
+
+def _checked_delay(max_delay_s: float) -> float:
+    if not (math.isfinite(max_delay_s) and 0.0 < max_delay_s <= 1.0):
+        raise ValueError(f"subscription max_delay_s must be in (0, 1] s (or None), got {max_delay_s!r}")
+    return max_delay_s
 
 
 class LiveContext(ServiceContext):
@@ -55,10 +62,17 @@ class LiveContext(ServiceContext):
     def stopping(self) -> bool:
         return self._stopping
 
-    def subscribe(self, key_expr, schema, handler, *, mode=Mode.LATEST, capacity=16, max_rate_hz=None) -> Subscription:
+    def subscribe(
+        self, key_expr, schema, handler, *, mode=Mode.LATEST, capacity=16, max_rate_hz=None, max_delay_s=None
+    ) -> Subscription:
+        # with max_delay_s, an arrival does not wake the loop: a timer of that period has it drain the channel
+        delay = None if max_delay_s is None else _checked_delay(max_delay_s)
+        on_ready = self.wake if delay is None else None
         sub = self.bus.subscribe(
-            key_expr, schema, None, mode=mode, capacity=capacity, on_ready=self.wake, max_rate_hz=max_rate_hz
+            key_expr, schema, None, mode=mode, capacity=capacity, on_ready=on_ready, max_rate_hz=max_rate_hz
         )
+        if delay is not None:
+            self.every(delay, lambda _now_ns: None)  # the loop drains its channels after its timers
         self._subs.append((sub, handler))
         return sub
 

@@ -43,9 +43,14 @@ class ServiceContext(ABC):
         mode: Mode = Mode.LATEST,
         capacity: int = 16,
         max_rate_hz: float | None = None,
+        max_delay_s: float | None = None,
     ) -> Subscription:
         """Calls handler(key, msg) on the service thread for each message on key_expr (with `max_rate_hz`, for at
-        most that many per second per key: the rest are skipped as they arrive, never waking the service)."""
+        most that many per second per key: the rest are skipped as they arrive, never waking the service).
+
+        `max_delay_s` is for a consumer that needs no low latency (the recorder): an arrival does not wake the
+        service's loop, which takes what arrived at least every max_delay_s instead, in batches; the channel's
+        `capacity` must hold that long's messages."""
 
     @abstractmethod
     def every(self, period_s: float, fn: TimerFn) -> Closeable:

@@ -3,6 +3,8 @@
 import threading
 import time
 
+import pytest
+
 from common import keys
 from common.bus import InProcNetwork, Mode
 from common.messages import OperatorStop, TaskEvent
@@ -41,3 +43,32 @@ def test_a_subscription_a_handler_closes_delivers_nothing_of_what_it_still_held(
     thread.join(5.0)
     assert got == [("stop", "pressed")]
     assert subs["events"].closed
+
+
+def test_a_subscription_with_a_max_delay_is_taken_in_batches_by_the_loop_without_a_wake_per_arrival():
+    net = InProcNetwork(SITE)
+    ctx = LiveContext(net.session(), "svc")
+    got: list[int] = []
+    sub = ctx.subscribe(keys.task_events(SITE), TaskEvent, lambda _k, m: got.append(m.trial), mode=Mode.FIFO,
+                        capacity=64, max_delay_s=0.05)  # fmt: skip
+    assert sub.on_ready is None  # an arrival wakes nothing
+    thread = threading.Thread(target=lambda: ctx.run(max_wait_s=10.0), daemon=True)  # only the timer wakes it
+    thread.start()
+    peer = net.session()
+    for trial in range(10):
+        peer.publish(keys.task_events(SITE), TaskEvent(t_ns=1, participant="p", group="C", task=1, trial=trial,
+                                                       kind="progress"))  # fmt: skip
+    net.run_for(0.0)
+    deadline = time.monotonic() + 5.0
+    while len(got) < 10 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    ctx.stop()
+    thread.join(5.0)
+    assert got == list(range(10))
+
+
+@pytest.mark.parametrize("delay", [0.0, -1.0, 2.0, float("nan")])
+def test_a_max_delay_outside_0_to_1_s_is_refused(delay):
+    ctx = LiveContext(InProcNetwork(SITE).session(), "svc")
+    with pytest.raises(ValueError, match="max_delay_s"):
+        ctx.subscribe(keys.task_events(SITE), TaskEvent, lambda _k, _m: None, max_delay_s=delay)
