@@ -26,11 +26,19 @@ from services.recorder.writer import RecordingWriter
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
+# The simulated devices' own links that the services turn into bus messages, recorded in that form only: the
+# Polar BLE notifications and the radar's serial bytes (decoded under raw/), the arms' encoder and target frames
+# (ArmState and JointCommand under arm/, at the same rates) and the face camera (raw/face). The overhead RGB-D
+# link is kept: it is the only record of the frames perception localized in, and what it replays from.
+SIM_LINKS = ("sim/ble/**", "sim/serial/**", "sim/arm/**", "sim/camera/face")
+EXCLUDED_CACHE = 4096  # keys whose exclusion is remembered (the keys of a session are few; a flood resets it)
+
+
 class RecorderConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_fields=True):
     directory: str = "runs/recordings"
     name: str = ""  # file prefix; empty = recording-<UTC timestamp>
-    # relative to asa/<site>/; the simulator's byte-level links are recorded in decoded form under raw/ already
-    exclude: list[str] = msgspec.field(default_factory=lambda: ["sim/ble/**", "sim/serial/**"])
+    # relative to asa/<site>/: the simulator's device links whose content the services publish (see SIM_LINKS)
+    exclude: list[str] = msgspec.field(default_factory=lambda: list(SIM_LINKS))
     flush_s: float = 0.5  # a kill -9 loses at most this much
     max_bytes: int = 2 << 30
     max_duration_s: float = 3600.0
@@ -39,6 +47,9 @@ class RecorderConfig(ServiceConfig, frozen=True, kw_only=True, forbid_unknown_fi
     config_files: list[str] = msgspec.field(default_factory=lambda: ["deploy/config/*.toml"])
     model_manifest: str = "models/estimator/fusion.json"
     capacity: int = 8192
+    # arrivals are taken in batches at least this often, not one wake of the loop each (~0.1 ms of a core per
+    # message at the sim profile's ~1 000 a second); capacity holds ~4 s of them
+    batch_s: float = 0.02
 
 
 def _sha256(path: Path) -> str:
@@ -82,14 +93,22 @@ class Recorder(Service):
         self.writer = RecordingWriter(directory, name, meta, cfg.max_bytes, cfg.max_duration_s)
         root = keys.root(ctx.site)
         self.exclude = [f"{root}/{e}" for e in cfg.exclude]
+        self._is_excluded: dict[str, bool] = {}
         self.undecodable = 0
         self.excluded = 0
         self._services: dict[str, dict[str, str]] = {}
-        ctx.subscribe(keys.everything(ctx.site), None, self.on_raw, mode=Mode.FIFO, capacity=cfg.capacity)
+        ctx.subscribe(
+            keys.everything(ctx.site), None, self.on_raw, mode=Mode.FIFO, capacity=cfg.capacity, max_delay_s=cfg.batch_s
+        )
         ctx.every(cfg.flush_s, lambda _t: self.writer.flush())
 
     def on_raw(self, raw: RawMessage) -> None:
-        if any(intersects(e, raw.key) for e in self.exclude):
+        excluded = self._is_excluded.get(raw.key)
+        if excluded is None:
+            if len(self._is_excluded) >= EXCLUDED_CACHE:
+                self._is_excluded.clear()
+            excluded = self._is_excluded[raw.key] = any(intersects(e, raw.key) for e in self.exclude)
+        if excluded:
             self.excluded += 1
             return
         try:

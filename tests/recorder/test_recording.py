@@ -128,6 +128,7 @@ def test_rotation_by_size_starts_new_files_that_all_read_back(tmp_path):
         sent.append(msg)
     writer.close()
     assert len(writer.paths) > 1
+    assert all(path.stat().st_size >= 20_000 for path in writer.paths[:-1])  # each full when the next began
     assert [r.message for r in read_recording(writer.paths)] == sent
 
 
@@ -143,11 +144,16 @@ def test_the_recorder_service_records_everything_but_the_excluded_links(tmp_path
         probe.publish(key, msg)
     probe.publish_raw(keys.sim_serial(SITE, "ld6002"), "application/msgpack;SerialBytes/v1", b"\x80")
     probe.publish_raw(keys.operator_stop(SITE), "application/msgpack;OperatorStop/v1", b"\xc1garbage")
+    # the simulated arms' and face camera's own links (their content is under arm/ and raw/face): not recorded
+    arm, face = sent[1][1], next(m for k, m in sent if k == keys.face_frame(SITE))
+    for _ in range(2):
+        probe.publish(keys.sim_arm_joints(SITE, "left", "slave"), arm)
+        probe.publish(keys.sim_face_camera(SITE), face)
     net.run_for(0.01)
     svc.close()
     got = [(r.key, r.message) for r in read_recording(svc.service.writer.paths[0])]
-    assert got == sent
-    assert svc.service.undecodable == 1 and svc.service.excluded == 1
+    assert got == sent  # the overhead camera's link among them: the only record of its frames
+    assert svc.service.undecodable == 1 and svc.service.excluded == 5
 
 
 def test_replay_keeps_the_recorded_timing_scaled_by_speed(tmp_path):
