@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 log = logging.getLogger("asa.bus")
 
 FIFO_BLOCK_S = 1.0  # how long a full FIFO holds back the delivering thread before it drops
+MAX_THINNED_KEYS = 4096  # keys whose last taken sample a rate-limited subscription remembers
 
 Validator = Callable[[Message], "str | None"]  # None = deliver, else the reason it is refused
 
@@ -106,6 +107,8 @@ class Subscription:
             if last is not None and t_recv_ns - last < self._min_gap_ns:
                 counts.thinned[key] = counts.thinned.get(key, 0) + 1
                 return
+            if last is None and len(self._taken_ns) >= MAX_THINNED_KEYS:
+                self._taken_ns.clear()  # a flood of new keys under a wildcard: bounded, at worst a sample more each
             self._taken_ns[key] = t_recv_ns
         if self.handler is None:
             self._buffer(RawMessage(key, encoding, payload, t_recv_ns))

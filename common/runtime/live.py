@@ -71,8 +71,8 @@ class LiveContext(ServiceContext):
         sub = self.bus.subscribe(
             key_expr, schema, None, mode=mode, capacity=capacity, on_ready=on_ready, max_rate_hz=max_rate_hz
         )
-        if delay is not None:
-            self.every(delay, lambda _now_ns: None)  # the loop drains its channels after its timers
+        if delay is not None:  # the loop drains its channels after its timers; this one ends with the subscription
+            timer = self.every(delay, lambda _now_ns: timer.close() if sub.closed else None)
         self._subs.append((sub, handler))
         return sub
 

@@ -72,3 +72,19 @@ def test_a_max_delay_outside_0_to_1_s_is_refused(delay):
     ctx = LiveContext(InProcNetwork(SITE).session(), "svc")
     with pytest.raises(ValueError, match="max_delay_s"):
         ctx.subscribe(keys.task_events(SITE), TaskEvent, lambda _k, _m: None, max_delay_s=delay)
+
+
+def test_the_batch_timer_of_a_subscription_ends_when_the_subscription_closes():
+    net = InProcNetwork(SITE)
+    ctx = LiveContext(net.session(), "svc")
+    sub = ctx.subscribe(keys.task_events(SITE), TaskEvent, lambda _k, _m: None, max_delay_s=0.02)
+    [(_, _, timer)] = ctx._timers
+    sub.close()
+    thread = threading.Thread(target=ctx.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 5.0
+    while not timer.cancelled and time.monotonic() < deadline:
+        time.sleep(0.01)
+    ctx.stop()
+    thread.join(5.0)
+    assert timer.cancelled and ctx._timers == []
