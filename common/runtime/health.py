@@ -44,9 +44,14 @@ def peak_rss_bytes(pid: int | None = None) -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
-def cpu_seconds() -> float:
-    t = os.times()
-    return t.user + t.system
+def cpu_seconds(pid: int | None = None) -> float:
+    """User + system CPU seconds of this process, or of process `pid` (/proc/PID/stat, fields 14 and 15)."""
+    if pid is None:
+        t = os.times()
+        return t.user + t.system
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 class LoopLag:

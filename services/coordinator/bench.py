@@ -22,7 +22,6 @@ geometry policy reads arm states: the coordinator subscribes to the slaves' whil
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -48,9 +47,9 @@ from common.messages import (
     TaskEvent,
 )
 from common.runtime import start_batch
-from common.runtime.health import peak_rss_bytes
+from common.runtime.health import cpu_seconds
 from common.time import wall_ns
-from services.bench.loopback import free_port
+from services.bench.loopback import free_port, stop_child, wait_alive
 from services.coordinator.config import CoordinatorConfig
 from services.coordinator.node import Coordinator
 
@@ -134,15 +133,6 @@ class _ScriptedPeers:
             self.ended.set()
 
 
-def _wait_alive(bus, key: str, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if bus.alive(key, timeout_s=0.5):
-            return True
-        time.sleep(0.05)
-    return False
-
-
 def _spawn_coordinator(endpoint: str, log: IO[bytes]) -> subprocess.Popen:
     sets = [f"bus.site={SITE!r}", f'bus.connect=["{endpoint}"]', 'bus.listen=["tcp/127.0.0.1:0"]', *BENCH_OVERRIDES]
     argv = [sys.executable, "-m", "services.coordinator", "--config", str(CONFIG)]
@@ -150,18 +140,6 @@ def _spawn_coordinator(endpoint: str, log: IO[bytes]) -> subprocess.Popen:
         argv += ["--set", s]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.Popen(argv, cwd=REPO, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
-
-
-def _stop(proc: subprocess.Popen) -> int:
-    """The child's peak RSS (its VmHWM), then SIGTERM, waiting for it to exit (SIGKILL after 10 s)."""
-    peak = peak_rss_bytes(proc.pid)
-    proc.send_signal(signal.SIGTERM)
-    try:
-        proc.wait(10.0)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-    return peak
 
 
 def _measure(bus, peers: _ScriptedPeers, n: int, warmup: int) -> tuple[list[int], list[int], int]:
@@ -193,12 +171,12 @@ def over_zenoh(n: int = 400, warmup: int = 30) -> dict:
     with tempfile.TemporaryFile() as log:
         proc = _spawn_coordinator(endpoint, log)
         try:
-            started = _wait_alive(bus, keys.liveliness(SITE, "coordinator"), 30.0)
+            started = wait_alive(bus, keys.liveliness(SITE, "coordinator"), 30.0)
             if started:
                 time.sleep(0.5)  # the coordinator's subscriptions reach this session
                 e2e, created, lost = _measure(bus, peers, n, warmup)
         finally:
-            rss = _stop(proc)
+            rss = stop_child(proc)
             bus.close()
         if not started:
             log.seek(0)
@@ -223,13 +201,6 @@ def _arm_state(pair: str, role: str) -> ArmState:
     return ArmState(t_ns=wall_ns(), pair=pair, role=role, q=q, dq=[0.0] * 6, gripper_m=0.04, mode="", enabled=True)
 
 
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of process `pid` so far (/proc/PID/stat, fields 14 and 15)."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def _cpu_percent(group: str, arms: bool, seconds: float) -> float:
     """The live coordinator's CPU in a trial of `group`, over `seconds`, with the arms' states arriving or not."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -243,7 +214,7 @@ def _cpu_percent(group: str, arms: bool, seconds: float) -> float:
     with tempfile.TemporaryFile() as log:
         proc = _spawn_coordinator(endpoint, log)
         try:
-            if not _wait_alive(bus, keys.liveliness(SITE, "coordinator"), 30.0):
+            if not wait_alive(bus, keys.liveliness(SITE, "coordinator"), 30.0):
                 raise RuntimeError("the coordinator's liveliness token did not appear within 30 s")
             time.sleep(0.5)
             for ev in _trial_events(wall_ns(), group):
@@ -252,15 +223,15 @@ def _cpu_percent(group: str, arms: bool, seconds: float) -> float:
             settle = 1.0  # the policy's subscriptions reach this session; then the measured stretch
             while (elapsed := time.monotonic() - start) < settle + seconds:
                 if cpu0 is None and elapsed >= settle:
-                    cpu0, t0 = _cpu_s(proc.pid), time.monotonic()
+                    cpu0, t0 = cpu_seconds(proc.pid), time.monotonic()
                 if arms:
                     for pub, pair, role in publishers:
                         pub.put(_arm_state(pair, role))
                 k += 1
                 time.sleep(max(0.0, start + k * period - time.monotonic()))
-            used, wall = _cpu_s(proc.pid) - cpu0, time.monotonic() - t0
+            used, wall = cpu_seconds(proc.pid) - cpu0, time.monotonic() - t0
         finally:
-            _stop(proc)
+            stop_child(proc)
             bus.close()
     return round(100.0 * used / wall, 2)
 

@@ -32,9 +32,9 @@ from common.config import BusConfig
 from common.images import encode_face_frame, encode_rgbd
 from common.labels import AFFECT_STATES, PAIRS
 from common.messages import AffectEstimate, ArmState, JointCommand, Message, ModalityAvailability
+from common.runtime.health import cpu_seconds
 from common.time import wall_ns
-from services.bench.loopback import free_port
-from services.coordinator.bench import _cpu_s, _stop, _wait_alive
+from services.bench.loopback import free_port, stop_child, wait_alive
 from services.recorder.reader import read_recording
 
 REPO = Path(__file__).resolve().parents[2]
@@ -134,18 +134,18 @@ def _measure(argv_for: Callable[[str], list[str]], token: str, mix, seconds: flo
     with tempfile.TemporaryFile() as log:
         proc = _spawn(argv_for(endpoint), log)
         try:
-            if not _wait_alive(bus, token, 30.0):
+            if not wait_alive(bus, token, 30.0):
                 log.seek(0)
                 raise RuntimeError(
                     f"{token} did not appear within 30 s:\n{log.read()[-3000:].decode(errors='replace')}"
                 )
             time.sleep(SETTLE_S)
-            cpu0, t0 = _cpu_s(proc.pid), time.monotonic()
+            cpu0, t0 = cpu_seconds(proc.pid), time.monotonic()
             sent = _publish(bus, mix, seconds)
-            used, wall = _cpu_s(proc.pid) - cpu0, time.monotonic() - t0
+            used, wall = cpu_seconds(proc.pid) - cpu0, time.monotonic() - t0
             time.sleep(0.5)  # the last samples arrive and the recorder flushes (flush_s ≤ 0.5 s)
         finally:
-            rss = _stop(proc)
+            rss = stop_child(proc)
             bus.close()
     return 100.0 * used / wall, sent, rss
 
