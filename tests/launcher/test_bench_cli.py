@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+import pytest
+
 import services.bench as bench
 
 
@@ -43,3 +45,13 @@ def test_the_real_study_benchmark_targets_wall_s():
     import inspect
 
     assert "full" in inspect.signature(study.load()).parameters
+
+
+@pytest.mark.parametrize(
+    ("name", "module"), [("coordinator", "services.coordinator.bench"), ("recorder", "services.recorder.bench")]
+)
+def test_the_table_lists_the_targets_its_benchmark_checks(name, module):
+    import importlib
+
+    entry = next(b for b in bench.BENCHMARKS if b.name == name)
+    assert entry.targets == importlib.import_module(module).TARGETS
